@@ -219,19 +219,17 @@ fn remap_depth(
     }
 }
 
-/// Mirrors the image left-right: `x -> W - 1 - x`.
-pub fn flip_horizontal(l: &Labelled) -> Labelled {
-    let (w, h) = (l.width(), l.height());
-    let last = f64::from(w) - 1.0;
-    let from = |x: u32, y: u32| (w - 1 - x, y);
-    let (objects, grasps) = map_labels(
-        &l.objects,
-        &l.grasps,
-        |p| Point::new(last - p.x, p.y),
-        w,
-        h,
-        &LabelRules::default(),
-    );
+/// Moves every pixel of `l` to a new place: the output is `w x h`, its pixel `(x, y)` is
+/// the source's at `from(x, y)`, and label points move by `to` (the same map, forwards, on
+/// pixel coordinates). Labels follow the default [`LabelRules`].
+fn permute_pixels(
+    l: &Labelled,
+    w: u32,
+    h: u32,
+    from: impl Fn(u32, u32) -> (u32, u32) + Copy,
+    to: impl Fn(Point) -> Point,
+) -> Labelled {
+    let (objects, grasps) = map_labels(&l.objects, &l.grasps, to, w, h, &LabelRules::default());
     Labelled {
         rgb: remap_rgb(&l.rgb, w, h, from),
         depth: l.depth.as_ref().map(|d| remap_depth(d, w, h, from)),
@@ -240,25 +238,30 @@ pub fn flip_horizontal(l: &Labelled) -> Labelled {
     }
 }
 
+/// Mirrors the image left-right: `x -> W - 1 - x`.
+pub fn flip_horizontal(l: &Labelled) -> Labelled {
+    let (w, h) = (l.width(), l.height());
+    let last = f64::from(w) - 1.0;
+    permute_pixels(
+        l,
+        w,
+        h,
+        |x, y| (w - 1 - x, y),
+        |p| Point::new(last - p.x, p.y),
+    )
+}
+
 /// Mirrors the image top-bottom: `y -> H - 1 - y`.
 pub fn flip_vertical(l: &Labelled) -> Labelled {
     let (w, h) = (l.width(), l.height());
     let last = f64::from(h) - 1.0;
-    let from = |x: u32, y: u32| (x, h - 1 - y);
-    let (objects, grasps) = map_labels(
-        &l.objects,
-        &l.grasps,
-        |p| Point::new(p.x, last - p.y),
+    permute_pixels(
+        l,
         w,
         h,
-        &LabelRules::default(),
-    );
-    Labelled {
-        rgb: remap_rgb(&l.rgb, w, h, from),
-        depth: l.depth.as_ref().map(|d| remap_depth(d, w, h, from)),
-        objects,
-        grasps,
-    }
+        |x, y| (x, h - 1 - y),
+        |p| Point::new(p.x, last - p.y),
+    )
 }
 
 /// Turns the image by `quarter_turns` x 90 degrees clockwise on screen (`(x, y) ->
@@ -269,21 +272,13 @@ pub fn rotate90(l: &Labelled, quarter_turns: u32) -> Labelled {
         let (w, h) = (out.width(), out.height());
         let last_row = f64::from(h) - 1.0;
         // output is h wide, w high; output (x', y') comes from source (y', h - 1 - x')
-        let from = |x: u32, y: u32| (y, h - 1 - x);
-        let (objects, grasps) = map_labels(
-            &out.objects,
-            &out.grasps,
-            |p| Point::new(last_row - p.y, p.x),
+        out = permute_pixels(
+            &out,
             h,
             w,
-            &LabelRules::default(),
+            |x, y| (y, h - 1 - x),
+            |p| Point::new(last_row - p.y, p.x),
         );
-        out = Labelled {
-            rgb: remap_rgb(&out.rgb, h, w, from),
-            depth: out.depth.as_ref().map(|d| remap_depth(d, h, w, from)),
-            objects,
-            grasps,
-        };
     }
     out
 }

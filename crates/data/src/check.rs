@@ -420,23 +420,16 @@ fn check_sample(root: &Path, s: &Sample, opts: &CheckOptions, problems: &mut Vec
             degenerate += 1;
         }
     }
-    if outside > 0 {
-        problems.push(Problem::warning(DataError::file(
-            &s.image_path,
-            format!(
-                "{outside} grasp rectangle(s) of {} centred outside the image",
-                s.id
-            ),
-        )));
-    }
-    if degenerate > 0 {
-        problems.push(Problem::warning(DataError::file(
-            &s.image_path,
-            format!(
-                "{degenerate} grasp rectangle(s) of {} with zero width or height",
-                s.id
-            ),
-        )));
+    for (count, what) in [
+        (outside, "centred outside the image"),
+        (degenerate, "with zero width or height"),
+    ] {
+        if count > 0 {
+            problems.push(Problem::warning(DataError::file(
+                &s.image_path,
+                format!("{count} grasp rectangle(s) of {} {what}", s.id),
+            )));
+        }
     }
 }
 

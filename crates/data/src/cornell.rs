@@ -31,7 +31,7 @@
 
 use crate::image_io::{DepthImage, RgbImage};
 use crate::report::LoadReport;
-use crate::text::{content_lines, fmt_num, parse_f64, read_text};
+use crate::text::{content_lines, fields, fmt_num, parse_f64, read_text};
 use crate::{DataError, Dataset, DatasetFormat, GraspAnn, Sample};
 use mtgrasp_geometry::Point;
 use std::collections::BTreeMap;
@@ -61,14 +61,9 @@ pub fn parse_rects(text: &str, path: &Path) -> Result<RectFile, DataError> {
     let mut last_line = 0;
     for (line, content) in content_lines(text) {
         last_line = line;
-        let tokens: Vec<&str> = content.split_whitespace().collect();
-        if tokens.len() != 2 {
-            return Err(DataError::at_line(
-                path,
-                line,
-                format!("expected two numbers `x y`, found {} fields", tokens.len()),
-            ));
-        }
+        let tokens = fields(content, 2..=2, path, line, |n| {
+            format!("expected two numbers `x y`, found {n} fields")
+        })?;
         let x = parse_f64(tokens[0], path, line, "x")?;
         let y = parse_f64(tokens[1], path, line, "y")?;
         if x.is_infinite() || y.is_infinite() {
@@ -187,17 +182,9 @@ pub fn parse_pcd_depth(
             }
             continue;
         }
-        let tokens: Vec<&str> = content.split_whitespace().collect();
-        if tokens.len() != 5 {
-            return Err(DataError::at_line(
-                path,
-                line,
-                format!(
-                    "expected 5 values `x y z rgb index`, found {}",
-                    tokens.len()
-                ),
-            ));
-        }
+        let tokens = fields(content, 5..=5, path, line, |n| {
+            format!("expected 5 values `x y z rgb index`, found {n}")
+        })?;
         let x = parse_f64(tokens[0], path, line, "x")?;
         let y = parse_f64(tokens[1], path, line, "y")?;
         let z = parse_f64(tokens[2], path, line, "z")?;
@@ -314,17 +301,9 @@ pub fn parse_objects_tsv(text: &str, path: &Path) -> Result<ObjectIds, DataError
 pub fn parse_z_txt(text: &str, path: &Path) -> Result<ObjectIds, DataError> {
     let mut ids = ObjectIds::default();
     for (line, content) in content_lines(text) {
-        let cols: Vec<&str> = content.split_whitespace().collect();
-        if cols.len() < 3 {
-            return Err(DataError::at_line(
-                path,
-                line,
-                format!(
-                    "expected `image_number object_id name ...`, found {} columns",
-                    cols.len()
-                ),
-            ));
-        }
+        let cols = fields(content, 3.., path, line, |n| {
+            format!("expected `image_number object_id name ...`, found {n} columns")
+        })?;
         let sample = normalise_sample_id(cols[0]).ok_or_else(|| {
             DataError::at_line(path, line, format!("bad image number {:?}", cols[0]))
         })?;
@@ -722,16 +701,20 @@ mod tests {
         );
     }
 
+    /// Feeds `text` to every parser of this module (the fuzz tests: none may panic).
+    fn run_every_parser(text: &str) {
+        let p = Path::new("fuzz");
+        let _ = parse_rects(text, p);
+        let _ = parse_pcd_depth(text, p, 8, 4);
+        let _ = parse_objects_tsv(text, p);
+        let _ = parse_z_txt(text, p);
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(256))]
         #[test]
         fn parsers_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..400)) {
-            let text = String::from_utf8_lossy(&bytes);
-            let p = Path::new("fuzz");
-            let _ = parse_rects(&text, p);
-            let _ = parse_pcd_depth(&text, p, 8, 4);
-            let _ = parse_objects_tsv(&text, p);
-            let _ = parse_z_txt(&text, p);
+            run_every_parser(&String::from_utf8_lossy(&bytes));
         }
 
         #[test]
@@ -746,12 +729,7 @@ mod tests {
                 ],
                 0..20)
         ) {
-            let text = lines.join("\r\n");
-            let p = Path::new("fuzz");
-            let _ = parse_rects(&text, p);
-            let _ = parse_pcd_depth(&text, p, 8, 4);
-            let _ = parse_objects_tsv(&text, p);
-            let _ = parse_z_txt(&text, p);
+            run_every_parser(&lines.join("\r\n"));
         }
 
         #[test]

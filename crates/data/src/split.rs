@@ -31,7 +31,7 @@
 //! Folds are numbered from 0; the number of folds is the largest fold number plus one, and
 //! every fold up to it must have an id. An id listed twice is an error.
 
-use crate::text::{content_lines, read_text};
+use crate::text::{content_lines, fields, read_text};
 use crate::{DataError, Sample};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -280,10 +280,9 @@ impl Split {
         let mut folds: Vec<Vec<String>> = Vec::new();
         let mut seen: BTreeMap<String, usize> = BTreeMap::new();
         for (line, content) in lines {
-            let cols: Vec<&str> = content.split_whitespace().collect();
-            if cols.len() != 2 {
-                return Err(DataError::at_line(path, line, "expected `fold<TAB>id`"));
-            }
+            let cols = fields(content, 2..=2, path, line, |_| {
+                "expected `fold<TAB>id`".into()
+            })?;
             let k: usize = cols[0].parse().map_err(|_| {
                 DataError::at_line(path, line, format!("bad fold number {:?}", cols[0]))
             })?;

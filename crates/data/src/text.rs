@@ -2,6 +2,7 @@
 //! lines, numbers with a clear error, and number formatting that round-trips.
 
 use crate::DataError;
+use std::ops::RangeBounds;
 use std::path::Path;
 
 /// Reads a whole file as text. Bytes that are not UTF-8 become U+FFFD, so a binary file
@@ -21,6 +22,23 @@ pub(crate) fn content_lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
         .enumerate()
         .map(|(i, l)| (i + 1, l.trim()))
         .filter(|(_, l)| !l.is_empty())
+}
+
+/// The whitespace-separated fields of a content line, when their number is in `count`;
+/// otherwise an error at `line` saying `problem(number of fields)`.
+pub(crate) fn fields<'a>(
+    content: &'a str,
+    count: impl RangeBounds<usize>,
+    path: &Path,
+    line: usize,
+    problem: impl FnOnce(usize) -> String,
+) -> Result<Vec<&'a str>, DataError> {
+    let tokens: Vec<&str> = content.split_whitespace().collect();
+    if count.contains(&tokens.len()) {
+        Ok(tokens)
+    } else {
+        Err(DataError::at_line(path, line, problem(tokens.len())))
+    }
 }
 
 /// Parses one number token; `NaN` (any case) is accepted and returned as NaN, anything
@@ -74,6 +92,18 @@ mod tests {
         let text = "1 2 \r\n\r\n  3 4\r\n";
         let v: Vec<_> = content_lines(text).collect();
         assert_eq!(v, vec![(1, "1 2"), (3, "3 4")]);
+    }
+
+    #[test]
+    fn fields_are_counted() {
+        let p = Path::new("f.txt");
+        let problem = |n: usize| format!("found {n} fields");
+        assert_eq!(fields(" a  b ", 2..=2, p, 3, problem).unwrap(), ["a", "b"]);
+        assert_eq!(fields("a b c", 2.., p, 3, problem).unwrap().len(), 3);
+        let e = fields("a b c", 2..=2, p, 3, problem).unwrap_err();
+        assert_eq!(e.line, Some(3));
+        assert!(e.to_string().contains("found 3 fields"), "{e}");
+        assert!(fields("a", 2.., p, 1, problem).is_err());
     }
 
     #[test]

@@ -45,7 +45,7 @@
 use crate::atomic::write_atomic_bytes;
 use crate::image_io::{DepthImage, RgbImage};
 use crate::report::LoadReport;
-use crate::text::{content_lines, fmt_num, parse_f64, parse_index, read_text};
+use crate::text::{content_lines, fields, fmt_num, parse_f64, parse_index, read_text};
 use crate::{
     DataError, Dataset, DatasetFormat, GraspAnn, ObjectAnn, Sample, VMRD_CLASSES, class_index,
 };
@@ -306,35 +306,28 @@ pub fn parse_annotation(text: &str, path: &Path) -> Result<Annotation, DataError
             }
         }
     }
+    // a link should be listed at both ends: in the child's <father>, the father's <children>
+    type Links = fn(&ObjectAnn) -> &Vec<u32>;
     for (o, (parents, children)) in objects.iter().zip(&relation_lines) {
-        for &(p, l) in parents {
-            if objects
-                .iter()
-                .any(|q| q.index == p && !q.children.contains(&o.index))
-            {
-                warnings.push(DataError::at_line(
-                    path,
-                    l,
-                    format!(
-                        "object {} lists {p} as father, but {p} does not list {} as child",
-                        o.index, o.index
-                    ),
-                ));
-            }
-        }
-        for &(c, l) in children {
-            if objects
-                .iter()
-                .any(|q| q.index == c && !q.parents.contains(&o.index))
-            {
-                warnings.push(DataError::at_line(
-                    path,
-                    l,
-                    format!(
-                        "object {} lists {c} as child, but {c} does not list {} as father",
-                        o.index, o.index
-                    ),
-                ));
+        for (list, role, other_role, back) in [
+            (parents, "father", "child", (|q| &q.children) as Links),
+            (children, "child", "father", |q| &q.parents),
+        ] {
+            for &(id, l) in list {
+                if objects
+                    .iter()
+                    .any(|q| q.index == id && !back(q).contains(&o.index))
+                {
+                    warnings.push(DataError::at_line(
+                        path,
+                        l,
+                        format!(
+                            "object {} lists {id} as {role}, but {id} does not list {} as \
+                             {other_role}",
+                            o.index, o.index
+                        ),
+                    ));
+                }
             }
         }
     }
@@ -369,17 +362,11 @@ pub fn parse_grasps(
 ) -> Result<GraspFile, DataError> {
     let mut out = GraspFile::default();
     for (line, content) in content_lines(text) {
-        let tokens: Vec<&str> = content.split_whitespace().collect();
-        if tokens.len() < 9 {
-            return Err(DataError::at_line(
-                path,
-                line,
-                format!(
-                    "truncated grasp line: expected 8 coordinates and an object index, found {} fields",
-                    tokens.len()
-                ),
-            ));
-        }
+        let tokens = fields(content, 9.., path, line, |n| {
+            format!(
+                "truncated grasp line: expected 8 coordinates and an object index, found {n} fields"
+            )
+        })?;
         let mut v = [0f64; 8];
         for (i, t) in tokens[..8].iter().enumerate() {
             let what = if i % 2 == 0 { "x" } else { "y" };
@@ -946,6 +933,20 @@ mod tests {
         .unwrap();
         assert_eq!(a.warnings.len(), 1);
         assert_eq!(a.warnings[0].line, Some(10));
+        assert_eq!(
+            a.warnings[0].message,
+            "object 1 lists 2 as father, but 2 does not list 1 as child"
+        );
+        let a = parse_annotation(
+            &XML.replace("<father><num>2</num></father>", "<father/>"),
+            Path::new("a.xml"),
+        )
+        .unwrap();
+        assert_eq!(a.warnings.len(), 1);
+        assert_eq!(
+            a.warnings[0].message,
+            "object 2 lists 1 as child, but 1 does not list 2 as father"
+        );
     }
 
     #[test]

@@ -156,6 +156,7 @@ impl Backbone {
     pub fn forward(&self, x: Tensor<4>) -> BackboneFeatures {
         let mut outs = Vec::with_capacity(6);
         match self {
+            // stages at strides 2, 4, 8, 16, 32
             Self::Darknet53(n) => {
                 let mut x = n.stem.forward(x);
                 for s in &n.stages {
@@ -165,12 +166,8 @@ impl Backbone {
                     }
                     outs.push(x.clone());
                 }
-                // stages at strides 2, 4, 8, 16, 32
-                let s32 = outs.pop();
-                let s16 = outs.pop();
-                let s8 = outs.pop();
-                features(s8, s16, s32)
             }
+            // stages at strides 1, 2, 4, 8, 16, 32
             Self::Darknet19(n) => {
                 let mut x = x;
                 for (i, s) in n.stages.iter().enumerate() {
@@ -182,13 +179,13 @@ impl Backbone {
                     }
                     outs.push(x.clone());
                 }
-                // stages at strides 1, 2, 4, 8, 16, 32
-                let s32 = outs.pop();
-                let s16 = outs.pop();
-                let s8 = outs.pop();
-                features(s8, s16, s32)
             }
         }
+        // the last three stages are at strides 8, 16 and 32
+        let s32 = outs.pop();
+        let s16 = outs.pop();
+        let s8 = outs.pop();
+        features(s8, s16, s32)
     }
 }
 

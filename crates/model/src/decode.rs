@@ -102,6 +102,41 @@ impl Raw {
         let base = (b * self.anchors + a) * self.values * plane + gy * self.w + gx;
         (0..self.values).map(move |v| self.data[base + v * plane])
     }
+
+    /// Calls `f(image, anchor, column, row, values)` for every anchor of every cell, image
+    /// by image, anchor by anchor, row by row. Errors (naming `what` and the anchor) on
+    /// the first NaN or infinite value.
+    fn for_each_anchor(
+        &self,
+        what: &str,
+        mut f: impl FnMut(usize, usize, usize, usize, &[f32]),
+    ) -> Result<(), ModelError> {
+        let mut buf = Vec::with_capacity(self.values);
+        for b in 0..self.batch {
+            for a in 0..self.anchors {
+                for gy in 0..self.h {
+                    for gx in 0..self.w {
+                        buf.clear();
+                        buf.extend(self.anchor(b, a, gy, gx));
+                        if buf.iter().any(|v| !v.is_finite()) {
+                            return Err(non_finite(what, b, a, gy, gx));
+                        }
+                        f(b, a, gx, gy, &buf);
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The box centre of an anchor in cell `(gx, gy)` of a scale with this stride, network
+/// pixels: `((sigmoid(t_x) + c_x) s, (sigmoid(t_y) + c_y) s)`.
+fn cell_centre(values: &[f32], gx: usize, gy: usize, stride: f64) -> (f64, f64) {
+    (
+        (sigmoid64(values[0]) + gx as f64) * stride,
+        (sigmoid64(values[1]) + gy as f64) * stride,
+    )
 }
 
 /// Decodes a batch of outputs into detections in network-input pixels, one
@@ -136,54 +171,42 @@ pub fn decode(
         .map(|t| t.dims()[0])
         .ok_or_else(|| ModelError::Outputs("no GD output".into()))?;
     let mut dets = vec![Detections::default(); batch];
-    let mut buf = Vec::with_capacity(cfg.od_values().max(cfg.gd_values()));
 
     for (s, (t, anchors)) in outputs.od.iter().zip(&od_anchors).enumerate() {
         let what = format!("OD scale {}", s + 1);
         let raw = Raw::read(t, anchors.len(), cfg.od_values(), &what)?;
         check_batch(&raw, batch, &what)?;
         let stride = scale_stride(s + 1) as f64;
-        for (b, out) in dets.iter_mut().enumerate() {
-            for (a, p) in anchors.iter().enumerate() {
-                for gy in 0..raw.h {
-                    for gx in 0..raw.w {
-                        buf.clear();
-                        buf.extend(raw.anchor(b, a, gy, gx));
-                        if buf.iter().any(|v| !v.is_finite()) {
-                            return Err(non_finite(&what, b, a, gy, gx));
-                        }
-                        let objectness = sigmoid(buf[4]);
-                        if objectness < min_score {
-                            continue;
-                        }
-                        let class_probs = class_probs(&buf[5..5 + n_classes], act);
-                        let best = class_probs.iter().copied().fold(0.0f32, f32::max);
-                        if objectness * best < min_score {
-                            continue;
-                        }
-                        let fc_start = 5 + n_classes;
-                        let cc_start = fc_start + n_classes + 1;
-                        let cx = (sigmoid64(buf[0]) + gx as f64) * stride;
-                        let cy = (sigmoid64(buf[1]) + gy as f64) * stride;
-                        let w = p[0] * exp_clamped(buf[2]);
-                        let h = p[1] * exp_clamped(buf[3]);
-                        out.objects.push(ObjectDet {
-                            bbox: BBox::from_center(cx, cy, w, h),
-                            objectness,
-                            class_probs,
-                            fc: buf[fc_start..cc_start]
-                                .iter()
-                                .map(|&x| sigmoid(x))
-                                .collect(),
-                            cc: buf[cc_start..cc_start + n_classes + 1]
-                                .iter()
-                                .map(|&x| sigmoid(x))
-                                .collect(),
-                        });
-                    }
-                }
+        raw.for_each_anchor(&what, |b, a, gx, gy, buf| {
+            let objectness = sigmoid(buf[4]);
+            if objectness < min_score {
+                return;
             }
-        }
+            let class_probs = class_probs(&buf[5..5 + n_classes], act);
+            let best = class_probs.iter().copied().fold(0.0f32, f32::max);
+            if objectness * best < min_score {
+                return;
+            }
+            let fc_start = 5 + n_classes;
+            let cc_start = fc_start + n_classes + 1;
+            let p = anchors[a];
+            let (cx, cy) = cell_centre(buf, gx, gy, stride);
+            let w = p[0] * exp_clamped(buf[2]);
+            let h = p[1] * exp_clamped(buf[3]);
+            dets[b].objects.push(ObjectDet {
+                bbox: BBox::from_center(cx, cy, w, h),
+                objectness,
+                class_probs,
+                fc: buf[fc_start..cc_start]
+                    .iter()
+                    .map(|&x| sigmoid(x))
+                    .collect(),
+                cc: buf[cc_start..cc_start + n_classes + 1]
+                    .iter()
+                    .map(|&x| sigmoid(x))
+                    .collect(),
+            });
+        })?;
     }
 
     let gd_classes = if cfg.gd_has_class() { n_classes } else { 0 };
@@ -193,42 +216,31 @@ pub fn decode(
         let raw = Raw::read(t, anchors.len(), cfg.gd_values(), &what)?;
         check_batch(&raw, batch, &what)?;
         let stride = scale_stride(scale) as f64;
-        for (b, out) in dets.iter_mut().enumerate() {
-            for (a, p) in anchors.iter().enumerate() {
-                for gy in 0..raw.h {
-                    for gx in 0..raw.w {
-                        buf.clear();
-                        buf.extend(raw.anchor(b, a, gy, gx));
-                        if buf.iter().any(|v| !v.is_finite()) {
-                            return Err(non_finite(&what, b, a, gy, gx));
-                        }
-                        let graspability = sigmoid(buf[5]);
-                        if graspability < min_score {
-                            continue;
-                        }
-                        let class_probs = if gd_classes > 0 {
-                            class_probs(&buf[6..6 + gd_classes], act)
-                        } else {
-                            Vec::new()
-                        };
-                        let best = class_probs.iter().copied().fold(0.0f32, f32::max);
-                        if gd_classes > 0 && graspability * best < min_score {
-                            continue;
-                        }
-                        let cx = (sigmoid64(buf[0]) + gx as f64) * stride;
-                        let cy = (sigmoid64(buf[1]) + gy as f64) * stride;
-                        let w = p.width * exp_clamped(buf[2]);
-                        let h = p.height * exp_clamped(buf[3]);
-                        let theta = wrap_half_pi(p.theta + buf[4] as f64);
-                        out.grasps.push(GraspDet {
-                            rect: GraspRect::new(cx, cy, w, h, theta),
-                            graspability,
-                            class_probs,
-                        });
-                    }
-                }
+        raw.for_each_anchor(&what, |b, a, gx, gy, buf| {
+            let graspability = sigmoid(buf[5]);
+            if graspability < min_score {
+                return;
             }
-        }
+            let class_probs = if gd_classes > 0 {
+                class_probs(&buf[6..6 + gd_classes], act)
+            } else {
+                Vec::new()
+            };
+            let best = class_probs.iter().copied().fold(0.0f32, f32::max);
+            if gd_classes > 0 && graspability * best < min_score {
+                return;
+            }
+            let p = &anchors[a];
+            let (cx, cy) = cell_centre(buf, gx, gy, stride);
+            let w = p.width * exp_clamped(buf[2]);
+            let h = p.height * exp_clamped(buf[3]);
+            let theta = wrap_half_pi(p.theta + buf[4] as f64);
+            dets[b].grasps.push(GraspDet {
+                rect: GraspRect::new(cx, cy, w, h, theta),
+                graspability,
+                class_probs,
+            });
+        })?;
     }
     Ok(dets)
 }

@@ -226,6 +226,68 @@ struct HeadBuild {
     best: Vec<f32>,
 }
 
+/// The anchor and cell a label was placed on.
+struct Slot {
+    scale: usize,
+    anchor: usize,
+    cell_x: usize,
+    cell_y: usize,
+    flat: usize,
+    /// `[s_x, s_y]`: the centre's offset in its cell, in `[0, 1]`.
+    offset: [f64; 2],
+}
+
+impl HeadBuild {
+    /// Places a label centred at `(x, y)` (network pixels) of batch image `b` on the first
+    /// of its `(match, scale, anchor)` candidates, ranked best first (a stable sort: ties
+    /// keep their order), whose anchor in the cell holding the centre is still free, and
+    /// marks it taken. `None` when every candidate is held.
+    fn claim(
+        &mut self,
+        candidates: &mut [(f64, usize, usize)],
+        layouts: &[ScaleLayout],
+        b: usize,
+        x: f64,
+        y: f64,
+    ) -> Option<Slot> {
+        candidates.sort_by(|p, q| q.0.total_cmp(&p.0));
+        let &(_, scale, anchor) = candidates.iter().find(|&&(_, s, a)| {
+            let lay = &layouts[s];
+            let (gx, gy) = lay.cell(x, y);
+            !self.taken.contains(&lay.flat(b, a, gy, gx))
+        })?;
+        let lay = &layouts[scale];
+        let (cell_x, cell_y) = lay.cell(x, y);
+        let flat = lay.flat(b, anchor, cell_y, cell_x);
+        self.taken.insert(flat);
+        let st = lay.stride as f64;
+        Some(Slot {
+            scale,
+            anchor,
+            cell_x,
+            cell_y,
+            flat,
+            offset: [
+                (x / st - cell_x as f64).clamp(0.0, 1.0),
+                (y / st - cell_y as f64).clamp(0.0, 1.0),
+            ],
+        })
+    }
+
+    /// Records a positive's anchor and encoded box.
+    fn push_positive(&mut self, flat: usize, boxes: &[f64; 4]) {
+        self.index.push(flat as i64);
+        self.boxes.extend(boxes.iter().map(|&v| v as f32));
+    }
+}
+
+/// `n` zeros with a 1 at `class`.
+fn one_hot(class: usize, n: usize) -> Vec<f32> {
+    let mut v = vec![0.0; n];
+    v[class] = 1.0;
+    v
+}
+
 /// Assigns the labels of a batch (one [`Labels`] per image, network-input pixels of a
 /// `cfg.input.size` input) to anchors and builds the loss targets on `device`.
 ///
@@ -309,32 +371,19 @@ pub fn build_targets(
                     }
                 }
                 // best first; ties to the coarser scale, then the lower anchor (stable sort)
-                cands.sort_by(|x, y| y.0.total_cmp(&x.0));
-                let Some(&(_, s, a)) = cands.iter().find(|&&(_, s, a)| {
-                    let lay = &od_layout[s];
-                    let (gx, gy) = lay.cell(c.x, c.y);
-                    !od.taken.contains(&lay.flat(b, a, gy, gx))
-                }) else {
+                let Some(slot) = od.claim(&mut cands, &od_layout, b, c.x, c.y) else {
                     dropped += 1;
                     continue;
                 };
-                let lay = &od_layout[s];
-                let (gx, gy) = lay.cell(c.x, c.y);
-                let flat = lay.flat(b, a, gy, gx);
-                od.taken.insert(flat);
-                let p = od_anchors[s][a];
-                let st = lay.stride as f64;
+                let p = od_anchors[slot.scale][slot.anchor];
                 let boxes = [
-                    (c.x / st - gx as f64).clamp(0.0, 1.0),
-                    (c.y / st - gy as f64).clamp(0.0, 1.0),
+                    slot.offset[0],
+                    slot.offset[1],
                     (w / p[0]).ln(),
                     (h / p[1]).ln(),
                 ];
-                od.index.push(flat as i64);
-                od.boxes.extend(boxes.iter().map(|&v| v as f32));
-                let mut onehot = vec![0.0; n_classes];
-                onehot[o.class] = 1.0;
-                od.class.extend(onehot);
+                od.push_positive(slot.flat, &boxes);
+                od.class.extend(one_hot(o.class, n_classes));
                 let fc = multi_hot(&o.parent_classes, n_classes);
                 let cc = multi_hot(&o.child_classes, n_classes);
                 od.fc.extend_from_slice(&fc);
@@ -343,11 +392,11 @@ pub fn build_targets(
                     head: HeadKind::Od,
                     image: b,
                     label: i,
-                    scale: s,
-                    anchor: a,
-                    cell_x: gx,
-                    cell_y: gy,
-                    flat,
+                    scale: slot.scale,
+                    anchor: slot.anchor,
+                    cell_x: slot.cell_x,
+                    cell_y: slot.cell_y,
+                    flat: slot.flat,
                     boxes,
                     theta: 0.0,
                     class: Some(o.class),
@@ -409,45 +458,32 @@ pub fn build_targets(
                     }
                 }
             }
-            cands.sort_by(|x, y| y.0.total_cmp(&x.0));
-            let Some(&(_, s, a)) = cands.iter().find(|&&(_, s, a)| {
-                let lay = &gd_layout[s];
-                let (gx, gy) = lay.cell(r.cx, r.cy);
-                !gd.taken.contains(&lay.flat(b, a, gy, gx))
-            }) else {
+            let Some(slot) = gd.claim(&mut cands, &gd_layout, b, r.cx, r.cy) else {
                 dropped += 1;
                 continue;
             };
-            let lay = &gd_layout[s];
-            let (gx, gy) = lay.cell(r.cx, r.cy);
-            let flat = lay.flat(b, a, gy, gx);
-            gd.taken.insert(flat);
-            let p = gd_anchors[s][a];
-            let st = lay.stride as f64;
+            let p = gd_anchors[slot.scale][slot.anchor];
             let boxes = [
-                (r.cx / st - gx as f64).clamp(0.0, 1.0),
-                (r.cy / st - gy as f64).clamp(0.0, 1.0),
+                slot.offset[0],
+                slot.offset[1],
                 (r.width / p.width).ln(),
                 (r.height / p.height).ln(),
             ];
             let theta = wrap_half_pi(r.angle - p.theta);
-            gd.index.push(flat as i64);
-            gd.boxes.extend(boxes.iter().map(|&v| v as f32));
+            gd.push_positive(slot.flat, &boxes);
             gd.theta.push(theta as f32);
             if let Some(c) = class {
-                let mut onehot = vec![0.0; n_classes];
-                onehot[c] = 1.0;
-                gd.class.extend(onehot);
+                gd.class.extend(one_hot(c, n_classes));
             }
             assignments.push(Assignment {
                 head: HeadKind::Gd,
                 image: b,
                 label: i,
-                scale: s,
-                anchor: a,
-                cell_x: gx,
-                cell_y: gy,
-                flat,
+                scale: slot.scale,
+                anchor: slot.anchor,
+                cell_x: slot.cell_x,
+                cell_y: slot.cell_y,
+                flat: slot.flat,
                 boxes,
                 theta,
                 class,

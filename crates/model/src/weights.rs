@@ -275,6 +275,14 @@ mod tests {
         ModelConfig::tiny_cornell(64, InputMode::Rgd)
     }
 
+    /// A fresh network of [`cfg`] saved as `net.safetensors` in a new temporary folder.
+    fn saved_fresh_net(dev: &Device) -> (tempfile::TempDir, std::path::PathBuf) {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("net.safetensors");
+        MultiTaskNet::new(&cfg(), dev).unwrap().save(&path).unwrap();
+        (dir, path)
+    }
+
     fn outputs(net: &MultiTaskNet, x: &Tensor<4>) -> Vec<Vec<f32>> {
         let out = net.forward(x.clone()).unwrap();
         out.od
@@ -320,13 +328,8 @@ mod tests {
     #[test]
     fn loaded_weights_train_on_an_autodiff_device() {
         use burn::optim::{GradientsParams, SgdConfig};
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("net.safetensors");
         let dev = Device::flex();
-        MultiTaskNet::new(&cfg(), &dev)
-            .unwrap()
-            .save(&path)
-            .unwrap();
+        let (_dir, path) = saved_fresh_net(&dev);
         let ad = dev.clone().autodiff();
         let net = MultiTaskNet::load_expecting(&path, &cfg(), &ad).unwrap();
         let x = Tensor::<4>::random([2, 3, 64, 64], Distribution::Normal(0.5, 0.3), &ad);
@@ -357,13 +360,8 @@ mod tests {
 
     #[test]
     fn another_configuration_is_refused_by_field() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("net.safetensors");
         let dev = Device::flex();
-        MultiTaskNet::new(&cfg(), &dev)
-            .unwrap()
-            .save(&path)
-            .unwrap();
+        let (_dir, path) = saved_fresh_net(&dev);
         let mut other = cfg();
         other.backbone.width_multiplier = 0.25;
         other.input.mode = InputMode::Rgbd;

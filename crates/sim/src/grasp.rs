@@ -589,23 +589,7 @@ mod tests {
     use super::*;
     use crate::library::{ObjectModel, Part};
     use crate::shapes::{PoseRecord, Primitive};
-    use crate::texture::Material;
-
-    fn block(hx: f32, hy: f32, hz: f32) -> ObjectModel {
-        ObjectModel {
-            class: 0,
-            parts: vec![Part {
-                primitive: Primitive::Cuboid {
-                    half_extents: [hx, hy, hz],
-                },
-                pose: PoseRecord::IDENTITY,
-                material: 0,
-            }],
-            materials: vec![Material::matte([0.5; 3], 1)],
-            density: 500.0,
-            friction: 0.5,
-        }
-    }
+    use crate::test_support::block;
 
     #[test]
     fn a_box_is_grasped_across_its_short_side_only() {

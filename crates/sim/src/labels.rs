@@ -207,26 +207,8 @@ pub fn is_acyclic(n: usize, rels: &[Relation]) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::library::{ObjectModel, Part};
-    use crate::shapes::{PoseRecord, Primitive};
-    use crate::texture::Material;
+    use crate::test_support::block;
     use rapier3d::math::{Pose3, Vec3};
-
-    fn block(hx: f32, hy: f32, hz: f32) -> ObjectModel {
-        ObjectModel {
-            class: 0,
-            parts: vec![Part {
-                primitive: Primitive::Cuboid {
-                    half_extents: [hx, hy, hz],
-                },
-                pose: PoseRecord::IDENTITY,
-                material: 0,
-            }],
-            materials: vec![Material::matte([0.5; 3], 1)],
-            density: 500.0,
-            friction: 0.5,
-        }
-    }
 
     #[test]
     fn stacked_blocks_give_a_chain_and_side_by_side_blocks_nothing() {

@@ -41,6 +41,9 @@
 //! - Unsettled scenes or scenes that miss their kind are retried with a new draw up to
 //!   4 times; the last try is kept and flagged in its JSON and in the summary.
 //! - Mixed scenes are cluttered / stacking / invisible with weights 0.4 / 0.4 / 0.2.
+//! - Classes: every VMRD class by default; [`SceneConfig::classes`] restricts the draw to a
+//!   subset (a smaller problem, e.g. for a quick demo), the data set still listing all 31
+//!   classes. Invisible (and mixed) scenes then need a cover and a hideable class in it.
 //! - Cornell output: single-object scenes of objects that fit the gripper, 4 images per
 //!   physical object (for object-wise splits), positives and 4 negatives per image
 //!   (`cneg`: rejected candidates that touch the object); a view with no kept grasp is
@@ -69,6 +72,11 @@ pub mod shapes;
 pub mod texture;
 pub mod world;
 
+#[cfg(test)]
+mod test_support;
+
 pub use error::SimError;
 pub use output::{SceneReport, Summary, SynthOptions, synthesize};
-pub use scene::{GeneratedScene, SceneConfig, SceneKind, SceneState, generate_scene};
+pub use scene::{
+    GeneratedScene, SceneConfig, SceneKind, SceneState, class_indices, generate_scene,
+};

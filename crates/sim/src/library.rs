@@ -7,7 +7,7 @@
 //! `z = -height / 2` (a cup stands, a bottle lies on its side, a book lies flat).
 
 use crate::SimError;
-use crate::shapes::{PoseRecord, Primitive};
+use crate::shapes::{PoseRecord, Primitive, mapped_aabb};
 use crate::texture::{Material, Pattern, Rgb, mix};
 use mtgrasp_data::VMRD_CLASSES;
 use rand::RngExt;
@@ -88,17 +88,9 @@ impl ObjectModel {
             let (Ok(solid), Ok(pose)) = (part.primitive.prepare(), part.pose.to_pose()) else {
                 continue;
             };
-            let (a, b) = solid.local_aabb();
-            for i in 0..8 {
-                let c = Vec3::new(
-                    if i & 1 == 0 { a.x } else { b.x },
-                    if i & 2 == 0 { a.y } else { b.y },
-                    if i & 4 == 0 { a.z } else { b.z },
-                );
-                let w = pose.transform_point(c);
-                lo = lo.min(w);
-                hi = hi.max(w);
-            }
+            let (part_lo, part_hi) = mapped_aabb(solid.local_aabb(), |c| pose.transform_point(c));
+            lo = lo.min(part_lo);
+            hi = hi.max(part_hi);
         }
         (lo, hi)
     }

@@ -406,6 +406,87 @@ fn read_finished(
     Ok(Some(report_of(&g.state, &sample, &id, opts, true)))
 }
 
+/// For `resume`: refuses a folder whose `synth.json` (written when a run completes) records
+/// another layout or other scene settings than `opts`, since the scenes already there would
+/// be kept as they are (a folder without `synth.json`, an interrupted first run, is only
+/// checked scene by scene for its seed). The number of scenes may differ: that is how a
+/// data set is extended.
+fn check_resume_settings(opts: &SynthOptions, root: &Path) -> Result<(), SimError> {
+    #[derive(Deserialize)]
+    struct Stored {
+        options: StoredOptions,
+    }
+    #[derive(Deserialize)]
+    struct StoredOptions {
+        format: DatasetFormat,
+        scene: SceneConfig,
+    }
+    let path = root.join("synth.json");
+    if !path.is_file() {
+        return Ok(());
+    }
+    let bad = |message: String| SimError::SceneFile {
+        path: path.clone(),
+        message,
+    };
+    let text = std::fs::read(&path).map_err(|e| bad(e.to_string()))?;
+    let stored: Stored = serde_json::from_slice(&text).map_err(|e| {
+        bad(format!(
+            "cannot read the settings of the run to resume ({e}); resume needs a folder \
+             made by this version with the same settings"
+        ))
+    })?;
+    let (was, now) = (&stored.options.scene, &opts.scene);
+    let mut differ = Vec::new();
+    if stored.options.format != opts.format {
+        differ.push(format!(
+            "layout {:?} (now {:?})",
+            stored.options.format, opts.format
+        ));
+    }
+    if was.kind != now.kind {
+        differ.push(format!("kind {} (now {})", was.kind, now.kind));
+    }
+    if was.objects != now.objects {
+        differ.push(format!(
+            "objects {}-{} (now {}-{})",
+            was.objects.0, was.objects.1, now.objects.0, now.objects.1
+        ));
+    }
+    let size = |c: &SceneConfig| (c.camera.intrinsics.width, c.camera.intrinsics.height);
+    if size(was) != size(now) {
+        differ.push(format!(
+            "image size {}x{} (now {}x{})",
+            size(was).0,
+            size(was).1,
+            size(now).0,
+            size(now).1
+        ));
+    }
+    if was.classes != now.classes {
+        let names = |c: &SceneConfig| match &c.classes {
+            None => "all".to_string(),
+            Some(l) => l
+                .iter()
+                .map(|&i| VMRD_CLASSES.get(i).copied().unwrap_or("?"))
+                .collect::<Vec<_>>()
+                .join(","),
+        };
+        differ.push(format!("classes {} (now {})", names(was), names(now)));
+    }
+    if differ.is_empty() && was != now {
+        differ.push("other scene settings".into());
+    }
+    if differ.is_empty() {
+        return Ok(());
+    }
+    Err(bad(format!(
+        "the scenes in this folder were made with {}; resume needs the same settings (or \
+         write to another folder)",
+        differ.join(", ")
+    )))
+}
+
 /// Generates and writes a whole data set under `root`, calling `progress` after each
 /// scene (from worker threads). `threads`: size of the worker pool (`None`: one per CPU).
 pub fn synthesize(
@@ -415,6 +496,9 @@ pub fn synthesize(
     progress: &(dyn Fn(&SceneReport) + Sync),
 ) -> Result<Summary, SimError> {
     opts.validate()?;
+    if opts.resume {
+        check_resume_settings(opts, root)?;
+    }
     std::fs::create_dir_all(root)
         .map_err(|e| SimError::Data(mtgrasp_data::DataError::io(root, e)))?;
     let mut builder = rayon::ThreadPoolBuilder::new();
@@ -614,6 +698,46 @@ mod tests {
         };
         let err = synthesize(&other, dir.path(), Some(1), &|_| {}).unwrap_err();
         assert!(err.to_string().contains("same seed"), "{err}");
+    }
+
+    #[test]
+    fn resume_refuses_other_scene_settings() {
+        let dir = tempfile::tempdir().unwrap();
+        let opts = options(DatasetFormat::Vmrd, SceneKind::Cluttered, 2);
+        synthesize(&opts, dir.path(), Some(1), &|_| {}).unwrap();
+        // Same settings, more scenes: extends the set.
+        let more = SynthOptions {
+            scenes: 3,
+            resume: true,
+            ..opts.clone()
+        };
+        let summary = synthesize(&more, dir.path(), Some(1), &|_| {}).unwrap();
+        assert_eq!((summary.written, summary.skipped), (1, 2));
+        let mut other = more.clone();
+        other.scene.classes = Some(crate::class_indices(&["apple", "cup"]).unwrap());
+        let err = synthesize(&other, dir.path(), Some(1), &|_| {})
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("synth.json") && err.contains("classes all (now apple,cup)"),
+            "{err}"
+        );
+        let mut other = more.clone();
+        other.scene.camera.intrinsics = Intrinsics::realsense_d435(320, 240);
+        other.scene.objects = (2, 3);
+        let err = synthesize(&other, dir.path(), Some(1), &|_| {})
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("image size 160x120 (now 320x240)") && err.contains("objects 2-5"),
+            "{err}"
+        );
+        let mut other = more;
+        other.scene.sensor.rgb_noise *= 2.0;
+        let err = synthesize(&other, dir.path(), Some(1), &|_| {})
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("other scene settings"), "{err}");
     }
 
     #[test]

@@ -2,7 +2,7 @@
 
 use crate::SimError;
 use crate::library::ObjectModel;
-use crate::shapes::Solid;
+use crate::shapes::{Solid, mapped_aabb};
 use rapier3d::math::{Mat3, Pose3, Vec3};
 use rapier3d::parry::shape::SharedShape;
 
@@ -70,18 +70,7 @@ impl<'a> PlacedScene<'a> {
                 let shape = part.primitive.shared_shape()?;
                 let world = *pose * part.pose.to_pose()?;
                 let rot = Mat3::from_quat(world.rotation);
-                let (a, b) = solid.local_aabb();
-                let (mut lo, mut hi) = (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN));
-                for i in 0..8 {
-                    let c = Vec3::new(
-                        if i & 1 == 0 { a.x } else { b.x },
-                        if i & 2 == 0 { a.y } else { b.y },
-                        if i & 4 == 0 { a.z } else { b.z },
-                    );
-                    let w = world.transform_point(c);
-                    lo = lo.min(w);
-                    hi = hi.max(w);
-                }
+                let (lo, hi) = mapped_aabb(solid.local_aabb(), |c| world.transform_point(c));
                 parts.push(PlacedPart {
                     object,
                     solid,

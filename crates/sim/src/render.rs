@@ -609,23 +609,14 @@ fn sensor_depth(
 mod tests {
     use super::*;
     use crate::camera::Intrinsics;
-    use crate::library::{ObjectModel, Part};
-    use crate::shapes::{PoseRecord, Primitive};
+    use crate::library::ObjectModel;
+    use crate::test_support::block_with;
     use crate::texture::Material;
     use rapier3d::math::Pose3;
 
+    /// A box of one flat colour (no mottling).
     fn block(h: [f32; 3], color: [f32; 3]) -> ObjectModel {
-        ObjectModel {
-            class: 0,
-            parts: vec![Part {
-                primitive: Primitive::Cuboid { half_extents: h },
-                pose: PoseRecord::IDENTITY,
-                material: 0,
-            }],
-            materials: vec![Material::matte(color, 1).mottled(0.0)],
-            density: 500.0,
-            friction: 0.5,
-        }
+        block_with(h, Material::matte(color, 1).mottled(0.0))
     }
 
     fn frame(models: &[ObjectModel], poses: &[Pose3], sensor: &SensorConfig) -> (Frame, Camera) {

@@ -9,7 +9,7 @@ use crate::library::{ObjectModel, generate};
 use crate::placed::PlacedScene;
 use crate::render::{Frame, Lighting, RenderInput, SensorConfig, render, visible_pixel_count};
 use crate::rng::{PixelNoise, scene_rng};
-use crate::shapes::PoseRecord;
+use crate::shapes::{PoseRecord, mapped_aabb};
 use crate::texture::TableLook;
 use crate::world::{PhysicsConfig, PileWorld};
 use mtgrasp_data::{VMRD_CLASSES, class_index};
@@ -103,6 +103,14 @@ pub struct SceneConfig {
     /// Images showing the same physical object in single-object scenes (Cornell has a few
     /// images per object, which object-wise splits rely on); 1 = a new object every scene.
     pub images_per_object: u32,
+    /// The classes objects are drawn from, as indices into [`VMRD_CLASSES`] (see
+    /// [`class_indices`] to build it from names); `None` (the default) draws from all 31.
+    /// A pile never repeats a class while the list has unused ones. Invisible scenes (and
+    /// mixed scenes, which include them) hide one of [`HIDEABLE_CLASSES`] under one of
+    /// [`COVER_CLASSES`], so the list must hold one of each for them. Data sets keep the
+    /// 31-class VMRD list either way; the other classes simply never occur.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub classes: Option<Vec<usize>>,
 }
 
 impl Default for SceneConfig {
@@ -118,6 +126,7 @@ impl Default for SceneConfig {
             max_attempts: 4,
             mixed_weights: [0.4, 0.4, 0.2],
             images_per_object: 4,
+            classes: None,
         }
     }
 }
@@ -150,12 +159,95 @@ impl SceneConfig {
                 "mixed weights must be >= 0 and not all 0",
             ));
         }
+        self.validate_classes()?;
         self.camera.validate()?;
         self.physics.validate()?;
         self.sensor.validate()?;
         self.labels.validate()?;
         self.grasps.validate()
     }
+}
+
+impl SceneConfig {
+    /// The classes objects are drawn from: [`SceneConfig::classes`], or every VMRD class.
+    pub fn class_pool(&self) -> Vec<usize> {
+        self.classes
+            .clone()
+            .unwrap_or_else(|| (0..VMRD_CLASSES.len()).collect())
+    }
+
+    fn validate_classes(&self) -> Result<(), SimError> {
+        let Some(list) = &self.classes else {
+            return Ok(());
+        };
+        if list.is_empty() {
+            return Err(SimError::invalid("the class list is empty"));
+        }
+        for (i, &c) in list.iter().enumerate() {
+            if c >= VMRD_CLASSES.len() {
+                return Err(SimError::invalid(format!(
+                    "class index {c} is not a VMRD class (0..{})",
+                    VMRD_CLASSES.len()
+                )));
+            }
+            if list[..i].contains(&c) {
+                return Err(SimError::invalid(format!(
+                    "class {:?} is listed twice",
+                    VMRD_CLASSES[c]
+                )));
+            }
+        }
+        let hides = match self.kind {
+            SceneKind::Invisible => true,
+            SceneKind::Mixed => self.mixed_weights[2] > 0.0,
+            _ => false,
+        };
+        if hides {
+            let has = |names: &[&str]| {
+                names
+                    .iter()
+                    .any(|n| class_index(&VMRD_CLASSES, n).is_some_and(|c| list.contains(&c)))
+            };
+            if !has(&COVER_CLASSES) || !has(&HIDEABLE_CLASSES) {
+                return Err(SimError::invalid(format!(
+                    "{} scenes hide a small object under a cover: the class list needs one of \
+                     {} and one of {} (or choose the cluttered or stacking kind)",
+                    self.kind,
+                    COVER_CLASSES.join(", "),
+                    HIDEABLE_CLASSES.join(", ")
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Class indices (into [`VMRD_CLASSES`]) of class names, matched as
+/// [`mtgrasp_data::class_index`] does (trimmed, case-insensitive), for
+/// [`SceneConfig::classes`]. Errors on an empty list, an unknown name (listing the VMRD
+/// classes) and a class named twice.
+pub fn class_indices<S: AsRef<str>>(names: &[S]) -> Result<Vec<usize>, SimError> {
+    if names.is_empty() {
+        return Err(SimError::invalid("the class list is empty"));
+    }
+    let mut out = Vec::with_capacity(names.len());
+    for name in names {
+        let name = name.as_ref();
+        let c = class_index(&VMRD_CLASSES, name).ok_or_else(|| {
+            SimError::invalid(format!(
+                "unknown class {name:?}; the VMRD classes are: {}",
+                VMRD_CLASSES.join(", ")
+            ))
+        })?;
+        if out.contains(&c) {
+            return Err(SimError::invalid(format!(
+                "class {:?} is listed twice",
+                VMRD_CLASSES[c]
+            )));
+        }
+        out.push(c);
+    }
+    Ok(out)
 }
 
 /// The full world state of one scene, enough to render it again or simulate it again.
@@ -304,13 +396,14 @@ fn attempt_scene(
             // Cornell shows graspable objects: redraw an object whose footprint is wider
             // than the gripper in both directions (a sheet of paper, a big towel).
             let fits = cfg.grasps.gripper.max_opening - 2.0 * cfg.grasps.gripper.clearance;
-            let mut model = generate(orng.random_range(0..VMRD_CLASSES.len()), &mut orng)?;
+            let pool = cfg.class_pool();
+            let mut model = generate(pool[orng.random_range(0..pool.len())], &mut orng)?;
             for _ in 0..32 {
                 let (lo, hi) = model.local_aabb();
                 if (hi.x - lo.x).min(hi.y - lo.y) <= fits {
                     break;
                 }
-                model = generate(orng.random_range(0..VMRD_CLASSES.len()), &mut orng)?;
+                model = generate(pool[orng.random_range(0..pool.len())], &mut orng)?;
             }
             object_key = Some(format!("synth-{seed}-{object}"));
             let rot = rest_rotation(&mut rng, 0.1);
@@ -320,12 +413,12 @@ fn attempt_scene(
             (vec![model], vec![pose], None)
         }
         SceneKind::Cluttered => {
-            let models = random_models(&mut rng, n)?;
+            let models = random_models(&mut rng, &cfg.class_pool(), n)?;
             let poses = scatter(&mut rng, &models, spread, 0.0, &mut Vec::new(), 0.25);
             (models, poses, None)
         }
         SceneKind::Stacking => {
-            let mut models = random_models(&mut rng, n)?;
+            let mut models = random_models(&mut rng, &cfg.class_pool(), n)?;
             let levels = rng.random_range(2..=n.clamp(2, 5)).min(n);
             // The largest footprints at the bottom of the stack.
             models[..levels].sort_by(|a, b| footprint(b).total_cmp(&footprint(a)));
@@ -362,7 +455,7 @@ fn attempt_scene(
             (models, poses, None)
         }
         SceneKind::Invisible => {
-            let (cover, hidden) = cover_and_target(&mut rng)?;
+            let (cover, hidden) = cover_and_target(&mut rng, &cfg.class_pool())?;
             let yaw = rng.random_range(0.0..std::f32::consts::TAU);
             let xy = Vec3::new(
                 rng.random_range(-0.02..0.02),
@@ -378,7 +471,7 @@ fn attempt_scene(
             let mut occupied = vec![(xy, 0.5 * (hi_c - lo_c).truncate().length())];
             let mut models = vec![hidden.0, cover];
             let mut poses = vec![pose_t, pose_c];
-            let others = random_models(&mut rng, n - 2)?;
+            let others = random_models(&mut rng, &cfg.class_pool(), n - 2)?;
             poses.extend(scatter(&mut rng, &others, spread, 0.0, &mut occupied, 0.2));
             models.extend(others);
             (models, poses, Some(0))
@@ -549,9 +642,13 @@ impl SceneState {
     }
 }
 
-/// `n` models of distinct random classes.
-fn random_models(rng: &mut ChaCha8Rng, n: usize) -> Result<Vec<ObjectModel>, SimError> {
-    let mut classes: Vec<usize> = (0..VMRD_CLASSES.len()).collect();
+/// `n` models of random classes from `pool`, distinct while the pool lasts.
+fn random_models(
+    rng: &mut ChaCha8Rng,
+    pool: &[usize],
+    n: usize,
+) -> Result<Vec<ObjectModel>, SimError> {
+    let mut classes = pool.to_vec();
     let mut out = Vec::with_capacity(n);
     for k in 0..n {
         let c = if k < classes.len() {
@@ -559,15 +656,17 @@ fn random_models(rng: &mut ChaCha8Rng, n: usize) -> Result<Vec<ObjectModel>, Sim
             classes.swap(k, j);
             classes[k]
         } else {
-            rng.random_range(0..VMRD_CLASSES.len())
+            pool[rng.random_range(0..pool.len())]
         };
         out.push(generate(c, rng)?);
     }
     Ok(out)
 }
 
-const COVERS: [&str; 4] = ["towel", "paper", "notebook", "box"];
-const HIDEABLE: [&str; 14] = [
+/// Classes that can cover another object in invisible scenes.
+pub const COVER_CLASSES: [&str; 4] = ["towel", "paper", "notebook", "box"];
+/// Classes small and flat enough to be hidden under a cover in invisible scenes.
+pub const HIDEABLE_CLASSES: [&str; 14] = [
     "apple",
     "pen",
     "mouse",
@@ -584,16 +683,30 @@ const HIDEABLE: [&str; 14] = [
     "screwdriver",
 ];
 
-/// A cover object and a target (with its rest rotation) that fits under it with margin.
-fn cover_and_target(rng: &mut ChaCha8Rng) -> Result<(ObjectModel, (ObjectModel, Quat)), SimError> {
-    let class = |name: &str| {
-        class_index(&VMRD_CLASSES, name).ok_or_else(|| SimError::invalid(name.to_string()))
+/// A cover object and a target (with its rest rotation) that fits under it with margin,
+/// both of classes in `pool`.
+fn cover_and_target(
+    rng: &mut ChaCha8Rng,
+    pool: &[usize],
+) -> Result<(ObjectModel, (ObjectModel, Quat)), SimError> {
+    let allowed = |names: &[&str]| -> Vec<usize> {
+        names
+            .iter()
+            .filter_map(|n| class_index(&VMRD_CLASSES, n))
+            .filter(|c| pool.contains(c))
+            .collect()
     };
+    let (covers, hideable) = (allowed(&COVER_CLASSES), allowed(&HIDEABLE_CLASSES));
+    if covers.is_empty() || hideable.is_empty() {
+        return Err(SimError::invalid(
+            "invisible scenes need a cover class and a hideable class in the class list",
+        ));
+    }
     let margin = 0.02;
     let mut best = None;
     for _ in 0..40 {
-        let cover = generate(class(COVERS[rng.random_range(0..COVERS.len())])?, rng)?;
-        let target = generate(class(HIDEABLE[rng.random_range(0..HIDEABLE.len())])?, rng)?;
+        let cover = generate(covers[rng.random_range(0..covers.len())], rng)?;
+        let target = generate(hideable[rng.random_range(0..hideable.len())], rng)?;
         let (clo, chi) = cover.local_aabb();
         let (tlo, thi) = target.local_aabb();
         let (cs, ts) = (chi - clo, thi - tlo);
@@ -643,19 +756,7 @@ fn rest_rotation(rng: &mut ChaCha8Rng, tumble: f64) -> Quat {
 
 /// The object-frame bounding box turned by `rot`: `(min, max)` offsets from the origin.
 fn rotated_extent(m: &ObjectModel, rot: Quat) -> (Vec3, Vec3) {
-    let (a, b) = m.local_aabb();
-    let (mut lo, mut hi) = (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN));
-    for i in 0..8 {
-        let c = Vec3::new(
-            if i & 1 == 0 { a.x } else { b.x },
-            if i & 2 == 0 { a.y } else { b.y },
-            if i & 4 == 0 { a.z } else { b.z },
-        );
-        let w = rot * c;
-        lo = lo.min(w);
-        hi = hi.max(w);
-    }
-    (lo, hi)
+    mapped_aabb(m.local_aabb(), |c| rot * c)
 }
 
 /// The pose that puts a model's lowest point `gap + 3 mm` above `floor` at `xy`.
@@ -882,5 +983,118 @@ mod tests {
         let mut cfg = SceneConfig::default();
         cfg.grasps.gripper.max_opening = f32::NAN;
         assert!(cfg.validate().is_err());
+    }
+
+    #[test]
+    fn class_names_are_validated() {
+        assert_eq!(
+            class_indices(&["box", " Cup ", "mobile phone"]).unwrap(),
+            [0, 17, 7]
+        );
+        let e = class_indices(&["box", "spoon"]).unwrap_err().to_string();
+        assert!(
+            e.contains("\"spoon\"") && e.contains("wrist developer"),
+            "{e}"
+        );
+        let e = class_indices(&["cup", "CUP"]).unwrap_err().to_string();
+        assert!(e.contains("twice"), "{e}");
+        assert!(class_indices::<&str>(&[]).is_err());
+        let with = |kind, classes: Vec<usize>| SceneConfig {
+            kind,
+            classes: Some(classes),
+            ..SceneConfig::default()
+        };
+        assert!(with(SceneKind::Cluttered, vec![]).validate().is_err());
+        assert!(with(SceneKind::Cluttered, vec![31]).validate().is_err());
+        assert!(with(SceneKind::Cluttered, vec![3, 3]).validate().is_err());
+        // Without a cover (towel, paper, notebook, box) nothing can be hidden.
+        let no_cover = class_indices(&["apple", "cup", "banana"]).unwrap();
+        assert!(
+            with(SceneKind::Cluttered, no_cover.clone())
+                .validate()
+                .is_ok()
+        );
+        assert!(
+            with(SceneKind::Stacking, no_cover.clone())
+                .validate()
+                .is_ok()
+        );
+        for kind in [SceneKind::Invisible, SceneKind::Mixed] {
+            let e = with(kind, no_cover.clone())
+                .validate()
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("cover") && e.contains("towel"), "{e}");
+        }
+        let mut mixed = with(SceneKind::Mixed, no_cover);
+        mixed.mixed_weights = [1.0, 1.0, 0.0];
+        assert!(mixed.validate().is_ok(), "no invisible scenes drawn");
+        // The subset travels through synth.json; a config without it still reads.
+        let json = serde_json::to_string(&SceneConfig::default()).unwrap();
+        assert!(!json.contains("classes"));
+        let back: SceneConfig = serde_json::from_str(&json).unwrap();
+        assert_eq!(back, SceneConfig::default());
+    }
+
+    #[test]
+    fn scenes_draw_only_the_listed_classes() {
+        let names = ["box", "apple", "cup", "banana", "tape"];
+        let allowed = class_indices(&names).unwrap();
+        let mut seen = std::collections::BTreeSet::new();
+        for kind in [
+            SceneKind::Mixed,
+            SceneKind::Invisible,
+            SceneKind::Stacking,
+            SceneKind::Single,
+        ] {
+            let mut cfg = small_config(kind);
+            cfg.classes = Some(allowed.clone());
+            for i in 0..4 {
+                let g = generate_scene(&cfg, 3, i).unwrap();
+                for o in &g.state.objects {
+                    assert!(names.contains(&o.class_name.as_str()), "{}", o.class_name);
+                    assert!(allowed.contains(&o.model.class));
+                    seen.insert(o.model.class);
+                }
+                // Piles do not repeat a class while the list has unused ones (an
+                // invisible scene draws its cover and hidden object apart).
+                if g.state.kind != SceneKind::Invisible {
+                    let mut classes: Vec<usize> =
+                        g.state.objects.iter().map(|o| o.model.class).collect();
+                    classes.sort_unstable();
+                    classes.dedup();
+                    assert_eq!(classes.len(), g.state.objects.len().min(names.len()));
+                }
+            }
+        }
+        assert!(seen.len() >= 4, "{seen:?}");
+        // More objects than classes: classes repeat, still from the list.
+        let mut cfg = small_config(SceneKind::Cluttered);
+        cfg.classes = Some(class_indices(&["apple", "cup"]).unwrap());
+        cfg.objects = (4, 4);
+        let g = generate_scene(&cfg, 3, 0).unwrap();
+        assert_eq!(g.state.objects.len(), 4);
+        assert!(
+            g.state
+                .objects
+                .iter()
+                .all(|o| allowed.contains(&o.model.class))
+        );
+    }
+
+    #[test]
+    fn listing_every_class_in_order_is_the_default() {
+        let mut all = small_config(SceneKind::Mixed);
+        all.classes = Some((0..VMRD_CLASSES.len()).collect());
+        let default = small_config(SceneKind::Mixed);
+        for i in 0..3 {
+            let a = generate_scene(&all, 11, i).unwrap();
+            let b = generate_scene(&default, 11, i).unwrap();
+            assert_eq!(a.state, b.state);
+        }
+        let mut single = small_config(SceneKind::Single);
+        let b = generate_scene(&single, 11, 5).unwrap();
+        single.classes = Some((0..VMRD_CLASSES.len()).collect());
+        assert_eq!(generate_scene(&single, 11, 5).unwrap().state, b.state);
     }
 }

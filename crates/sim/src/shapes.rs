@@ -398,6 +398,24 @@ impl Solid {
     }
 }
 
+/// The axis-aligned bounding box `(min, max)` of the box `(lo, hi)` once its eight corners
+/// are moved by `map` (a pose or a rotation): the tight box of the moved box for any affine
+/// map.
+pub fn mapped_aabb((lo, hi): (Vec3, Vec3), map: impl Fn(Vec3) -> Vec3) -> (Vec3, Vec3) {
+    let (mut out_lo, mut out_hi) = (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN));
+    for i in 0..8 {
+        let corner = Vec3::new(
+            if i & 1 == 0 { lo.x } else { hi.x },
+            if i & 2 == 0 { lo.y } else { hi.y },
+            if i & 4 == 0 { lo.z } else { hi.z },
+        );
+        let moved = map(corner);
+        out_lo = out_lo.min(moved);
+        out_hi = out_hi.max(moved);
+    }
+    (out_lo, out_hi)
+}
+
 /// Interval of `t >= 0` inside a ball.
 #[inline]
 fn ball_interval(o: Vec3, d: Vec3, c: Vec3, r: f32) -> Option<(f32, f32)> {

@@ -615,6 +615,11 @@ mod tests {
         TrainConfig::from_toml(text, Path::new("test.toml"))
     }
 
+    /// The error message of a config that must be refused.
+    fn parse_error(text: &str) -> String {
+        parse(text).unwrap_err().to_string()
+    }
+
     #[test]
     fn defaults_are_the_papers() {
         let c = parse(MINIMAL).unwrap();
@@ -662,32 +667,20 @@ mod tests {
 
     #[test]
     fn unknown_keys_are_named() {
-        let e = parse(&format!("{MINIMAL}[train]\nepoch = 3\n"))
-            .unwrap_err()
-            .to_string();
+        let e = parse_error(&format!("{MINIMAL}[train]\nepoch = 3\n"));
         assert!(
             e.contains("test.toml") && e.contains("epoch") && e.contains("line"),
             "{e}"
         );
-        let e = parse(&format!("{MINIMAL}[trian]\n"))
-            .unwrap_err()
-            .to_string();
+        let e = parse_error(&format!("{MINIMAL}[trian]\n"));
         assert!(e.contains("trian"), "{e}");
-        let e = parse(&format!("{MINIMAL}input = {{ sise = 3 }}\n"))
-            .unwrap_err()
-            .to_string();
+        let e = parse_error(&format!("{MINIMAL}input = {{ sise = 3 }}\n"));
         assert!(e.contains("sise") && e.contains("[model]"), "{e}");
-        let e = parse(&format!("{MINIMAL}[optim]\nkind = \"sgd\"\nbeta1 = 0.9\n"))
-            .unwrap_err()
-            .to_string();
+        let e = parse_error(&format!("{MINIMAL}[optim]\nkind = \"sgd\"\nbeta1 = 0.9\n"));
         assert!(e.contains("beta1"), "{e}");
-        let e = parse("[data]\npath = \"x\"\n[model]\npreset = \"huge\"\n")
-            .unwrap_err()
-            .to_string();
+        let e = parse_error("[data]\npath = \"x\"\n[model]\npreset = \"huge\"\n");
         assert!(e.contains("huge") && e.contains("cornell-tiny"), "{e}");
-        let e = parse("[model]\npreset = \"cornell-tiny\"\n")
-            .unwrap_err()
-            .to_string();
+        let e = parse_error("[model]\npreset = \"cornell-tiny\"\n");
         assert!(e.contains("data"), "{e}");
     }
 
@@ -709,16 +702,12 @@ mod tests {
             ("[loss]\nlambda_noobj = -1.0\n", "lambda_noobj"),
         ];
         for (extra, field) in cases {
-            let e = parse(&format!("{MINIMAL}{extra}")).unwrap_err().to_string();
+            let e = parse_error(&format!("{MINIMAL}{extra}"));
             assert!(e.contains(field), "{extra}: {e}");
         }
-        let e = parse("[data]\npath = \"x\"\nfold = 5\n[model]\npreset = \"cornell-tiny\"\n")
-            .unwrap_err()
-            .to_string();
+        let e = parse_error("[data]\npath = \"x\"\nfold = 5\n[model]\npreset = \"cornell-tiny\"\n");
         assert!(e.contains("data.fold"), "{e}");
-        let e = parse(&format!("{MINIMAL}input = {{ size = 100 }}\n"))
-            .unwrap_err()
-            .to_string();
+        let e = parse_error(&format!("{MINIMAL}input = {{ size = 100 }}\n"));
         assert!(e.contains("model.input.size"), "{e}");
     }
 

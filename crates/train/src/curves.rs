@@ -76,6 +76,68 @@ fn epoch_range(rows: &[EpochRecord]) -> std::ops::Range<f64> {
     first..last.max(first + 1.0)
 }
 
+/// The names of a per-epoch series list (`losses` or `validation`), in first-seen order.
+fn series_names<'a>(
+    rows: &'a [EpochRecord],
+    series: impl Fn(&'a EpochRecord) -> &'a [(String, f64)],
+) -> Vec<&'a str> {
+    let mut names: Vec<&str> = Vec::new();
+    for r in rows {
+        for (n, _) in series(r) {
+            if !names.contains(&n.as_str()) {
+                names.push(n);
+            }
+        }
+    }
+    names
+}
+
+/// One named series: a line of `stroke` pixels with a dot of `radius` at every point, and
+/// its legend entry.
+fn draw_named_series<'a, DB, CT>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    name: &str,
+    pts: Vec<(f64, f64)>,
+    c: RGBColor,
+    stroke: u32,
+    radius: i32,
+) -> Result<(), String>
+where
+    DB: DrawingBackend + 'a,
+    DB::ErrorType: 'static,
+    CT: CoordTranslate<From = (f64, f64)>,
+{
+    chart
+        .draw_series(LineSeries::new(pts.clone(), c.stroke_width(stroke)))
+        .map_err(err)?
+        .label(name)
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
+    chart
+        .draw_series(pts.into_iter().map(|p| Circle::new(p, radius, c.filled())))
+        .map_err(err)?;
+    Ok(())
+}
+
+/// The legend box, at `position`.
+fn draw_legend<'a, DB, CT>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+) -> Result<(), String>
+where
+    DB: DrawingBackend + 'a,
+    DB::ErrorType: 'static,
+    CT: CoordTranslate,
+{
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FAMILY, 13))
+        .position(position)
+        .draw()
+        .map_err(err)
+}
+
 fn draw_losses<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
     rows: &[EpochRecord],
@@ -83,14 +145,7 @@ fn draw_losses<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    let mut names: Vec<&str> = Vec::new();
-    for r in rows {
-        for (n, _) in &r.losses {
-            if !names.contains(&n.as_str()) {
-                names.push(n);
-            }
-        }
-    }
+    let names = series_names(rows, |r| &r.losses);
     let positive = |v: f64| v.is_finite() && v > 0.0;
     let values = rows
         .iter()
@@ -128,26 +183,10 @@ where
                     .map(|v| (r.epoch as f64, v))
             })
             .collect();
-        let c = colour(i);
         let stroke = if i == 0 { 3 } else { 2 };
-        chart
-            .draw_series(LineSeries::new(pts.clone(), c.stroke_width(stroke)))
-            .map_err(err)?
-            .label(*name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
-        chart
-            .draw_series(pts.into_iter().map(|p| Circle::new(p, 2, c.filled())))
-            .map_err(err)?;
+        draw_named_series(&mut chart, name, pts, colour(i), stroke, 2)?;
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FAMILY, 13))
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()
-        .map_err(err)?;
-    Ok(())
+    draw_legend(&mut chart, SeriesLabelPosition::UpperRight)
 }
 
 fn draw_validation<DB: DrawingBackend>(
@@ -157,14 +196,7 @@ fn draw_validation<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    let mut names: Vec<&str> = Vec::new();
-    for r in rows {
-        for (n, _) in &r.validation {
-            if !names.contains(&n.as_str()) {
-                names.push(n);
-            }
-        }
-    }
+    let names = series_names(rows, |r| &r.validation);
     let mut chart = ChartBuilder::on(area)
         .caption("validation on the test fold", (FAMILY, 20))
         .margin(12)
@@ -186,15 +218,7 @@ where
             .iter()
             .filter_map(|r| r.metric(name).map(|v| (r.epoch as f64, v.clamp(0.0, 1.0))))
             .collect();
-        let c = colour(i + 1);
-        chart
-            .draw_series(LineSeries::new(pts.clone(), c.stroke_width(3)))
-            .map_err(err)?
-            .label(*name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
-        chart
-            .draw_series(pts.into_iter().map(|p| Circle::new(p, 3, c.filled())))
-            .map_err(err)?;
+        draw_named_series(&mut chart, name, pts, colour(i + 1), 3, 3)?;
     }
     if let Some(lr0) = rows.first().map(|r| r.lr).filter(|v| *v > 0.0) {
         let orange = RGBColor(230, 140, 30);
@@ -210,15 +234,7 @@ where
                 PathElement::new(vec![(x, y), (x + 18, y)], orange.stroke_width(1))
             });
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FAMILY, 13))
-        .position(SeriesLabelPosition::LowerRight)
-        .draw()
-        .map_err(err)?;
-    Ok(())
+    draw_legend(&mut chart, SeriesLabelPosition::LowerRight)
 }
 
 #[cfg(test)]

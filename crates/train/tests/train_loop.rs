@@ -4,11 +4,12 @@
 
 use mtgrasp_data::augment::AugmentConfig;
 use mtgrasp_model::{InputMode, ModelConfig};
+use mtgrasp_train::TrainError;
 use mtgrasp_train::checkpoint::{MODEL_FILE, checkpoint_dir};
 use mtgrasp_train::config::{
     DataConfig, LoopConfig, LrSchedule, OptimConfig, SplitKind, TrainConfig,
 };
-use mtgrasp_train::trainer::{Outcome, TrainOptions, train};
+use mtgrasp_train::trainer::{Outcome, RunSummary, TrainOptions, train};
 use safetensors::SafeTensors;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
@@ -75,6 +76,24 @@ fn quiet<'a>() -> TrainOptions<'a> {
     }
 }
 
+/// [`quiet`], resuming the run in the output folder.
+fn resuming<'a>() -> TrainOptions<'a> {
+    TrainOptions {
+        resume: true,
+        ..quiet()
+    }
+}
+
+/// Trains `cfg` as if read from `test.toml`.
+fn run(cfg: &TrainConfig, options: TrainOptions<'_>) -> Result<RunSummary, TrainError> {
+    train(cfg, Path::new("test.toml"), options)
+}
+
+/// The error message of a run that must fail.
+fn run_error(cfg: &TrainConfig, options: TrainOptions<'_>) -> String {
+    run(cfg, options).unwrap_err().to_string()
+}
+
 /// Every tensor of a weights file, by name.
 fn weights(path: &Path) -> Vec<(String, Vec<f32>)> {
     let bytes = std::fs::read(path).unwrap();
@@ -126,7 +145,7 @@ fn resume_and_interrupt_continue_the_same_run() {
     // Two epochs straight through.
     let a = {
         let _g = INIT.lock().unwrap();
-        train(&config(&d, &straight, 2), Path::new("test.toml"), quiet()).unwrap()
+        run(&config(&d, &straight, 2), quiet()).unwrap()
     };
     assert_eq!(a.outcome, Outcome::Finished);
     assert_eq!(a.state.epochs_done, 2);
@@ -151,18 +170,10 @@ fn resume_and_interrupt_continue_the_same_run() {
     // One epoch, then a resumed second one.
     {
         let _g = INIT.lock().unwrap();
-        let one = train(&config(&d, &split_run, 1), Path::new("test.toml"), quiet()).unwrap();
+        let one = run(&config(&d, &split_run, 1), quiet()).unwrap();
         assert_eq!(one.state.epochs_done, 1);
     }
-    let resumed = train(
-        &config(&d, &split_run, 2),
-        Path::new("test.toml"),
-        TrainOptions {
-            resume: true,
-            ..quiet()
-        },
-    )
-    .unwrap();
+    let resumed = run(&config(&d, &split_run, 2), resuming()).unwrap();
     assert_eq!(resumed.state.step, 6);
     assert_same_weights(&last_weights(&straight), &last_weights(&split_run));
     let (la, lb) = (&a.state.history[1], &resumed.state.history[1]);
@@ -179,9 +190,8 @@ fn resume_and_interrupt_continue_the_same_run() {
     {
         let _g = INIT.lock().unwrap();
         let flag = stop.clone();
-        let r = train(
+        let r = run(
             &config(&d, &stopped, 2),
-            Path::new("test.toml"),
             TrainOptions {
                 stop: stop.clone(),
                 quiet: true,
@@ -200,15 +210,7 @@ fn resume_and_interrupt_continue_the_same_run() {
             (1, 1, 4)
         );
     }
-    let r = train(
-        &config(&d, &stopped, 2),
-        Path::new("test.toml"),
-        TrainOptions {
-            resume: true,
-            ..quiet()
-        },
-    )
-    .unwrap();
+    let r = run(&config(&d, &stopped, 2), resuming()).unwrap();
     assert_eq!(r.outcome, Outcome::Finished);
     assert_eq!(r.state.step, 6);
     assert_same_weights(&last_weights(&straight), &last_weights(&stopped));
@@ -220,15 +222,7 @@ fn resume_and_interrupt_continue_the_same_run() {
     );
 
     // A finished run resumed with the same epochs has nothing to do.
-    let again = train(
-        &config(&d, &straight, 2),
-        Path::new("test.toml"),
-        TrainOptions {
-            resume: true,
-            ..quiet()
-        },
-    )
-    .unwrap();
+    let again = run(&config(&d, &straight, 2), resuming()).unwrap();
     assert_eq!(again.state.step, 6);
 }
 
@@ -239,38 +233,18 @@ fn refuses_what_it_cannot_continue() {
     let out = root.path().join("run");
     {
         let _g = INIT.lock().unwrap();
-        train(&config(&d, &out, 1), Path::new("test.toml"), quiet()).unwrap();
+        run(&config(&d, &out, 1), quiet()).unwrap();
     }
     // The same folder without --resume.
-    let e = train(&config(&d, &out, 1), Path::new("test.toml"), quiet())
-        .unwrap_err()
-        .to_string();
+    let e = run_error(&config(&d, &out, 1), quiet());
     assert!(e.contains("--resume"), "{e}");
     // Nothing to resume.
-    let e = train(
-        &config(&d, &root.path().join("empty"), 1),
-        Path::new("test.toml"),
-        TrainOptions {
-            resume: true,
-            ..quiet()
-        },
-    )
-    .unwrap_err()
-    .to_string();
+    let e = run_error(&config(&d, &root.path().join("empty"), 1), resuming());
     assert!(e.contains("nothing to resume"), "{e}");
     // Another model configuration: the weights refuse to load, naming the field.
     let mut other = config(&d, &out, 2);
     other.model.backbone.width_multiplier = 0.25;
-    let e = train(
-        &other,
-        Path::new("test.toml"),
-        TrainOptions {
-            resume: true,
-            ..quiet()
-        },
-    )
-    .unwrap_err()
-    .to_string();
+    let e = run_error(&other, resuming());
     assert!(
         e.contains("width_multiplier") && e.contains(MODEL_FILE),
         "{e}"
@@ -278,25 +252,13 @@ fn refuses_what_it_cannot_continue() {
     // Another seed changes the data order: refused.
     let mut other = config(&d, &out, 2);
     other.train.seed = 12;
-    let e = train(
-        &other,
-        Path::new("test.toml"),
-        TrainOptions {
-            resume: true,
-            ..quiet()
-        },
-    )
-    .unwrap_err()
-    .to_string();
+    let e = run_error(&other, resuming());
     assert!(e.contains("seed"), "{e}");
     // A missing data folder is named.
-    let e = train(
+    let e = run_error(
         &config(&root.path().join("nodata"), &root.path().join("x"), 1),
-        Path::new("test.toml"),
         quiet(),
-    )
-    .unwrap_err()
-    .to_string();
+    );
     assert!(e.contains("nodata"), "{e}");
 }
 
@@ -308,7 +270,7 @@ fn rgd_network_trains_and_needs_depth() {
     c.model.input.mode = InputMode::Rgd;
     {
         let _g = INIT.lock().unwrap();
-        let r = train(&c, Path::new("test.toml"), quiet()).unwrap();
+        let r = run(&c, quiet()).unwrap();
         assert_eq!(r.state.epochs_done, 1);
     }
     // The same network on a set without depth: the error names the sample and the need.
@@ -319,9 +281,7 @@ fn rgd_network_trains_and_needs_depth() {
     c.train.out = root.path().join("rgd2");
     let e = {
         let _g = INIT.lock().unwrap();
-        train(&c, Path::new("test.toml"), quiet())
-            .unwrap_err()
-            .to_string()
+        run_error(&c, quiet())
     };
     assert!(e.contains("depth") && e.contains("pcd1"), "{e}");
 }
@@ -337,7 +297,7 @@ fn multi_task_network_trains_on_vmrd_format_and_is_scored_with_map_g() {
     c.augment = AugmentConfig::none();
     let r = {
         let _g = INIT.lock().unwrap();
-        train(&c, Path::new("test.toml"), quiet()).unwrap()
+        run(&c, quiet()).unwrap()
     };
     assert_eq!(r.state.train_ids.len(), 6);
     assert_eq!(r.state.test_ids, ["00007", "00008"]);
@@ -353,8 +313,6 @@ fn multi_task_network_trains_on_vmrd_format_and_is_scored_with_map_g() {
     c.model.classes.truncate(5);
     c.model.classes.swap(0, 1);
     c.train.out = root.path().join("run2");
-    let e = train(&c, Path::new("test.toml"), quiet())
-        .unwrap_err()
-        .to_string();
+    let e = run_error(&c, quiet());
     assert!(e.contains("classes"), "{e}");
 }

@@ -7,7 +7,7 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use mtgrasp_data::DatasetFormat;
 use mtgrasp_sim::camera::Intrinsics;
-use mtgrasp_sim::{SceneConfig, SceneKind, SynthOptions, synthesize};
+use mtgrasp_sim::{SceneConfig, SceneKind, SynthOptions, class_indices, synthesize};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -35,6 +35,12 @@ pub struct SynthArgs {
     /// Objects per scene, `MIN-MAX` or `N` (VMRD piles have 2-5).
     #[arg(long, default_value = "2-5", value_parser = parse_range)]
     pub objects: (u32, u32),
+    /// Draw objects from these classes only, comma-separated VMRD class names
+    /// (`box,apple,cup,"mobile phone"`); the data set still lists all 31 classes. Mixed
+    /// and invisible scenes need a cover (towel, paper, notebook, box) and an object that
+    /// fits under it (apple, pen, mouse, ...) in the list. Default: all 31 classes.
+    #[arg(long, value_name = "NAMES")]
+    pub classes: Option<String>,
     /// Image size `WxH`; the RealSense-like intrinsics scale with it.
     #[arg(long, default_value = "640x480", value_parser = parse_size)]
     pub size: (u32, u32),
@@ -103,10 +109,18 @@ pub fn run(a: SynthArgs) -> anyhow::Result<ExitCode> {
         DatasetFormat::Vmrd => SceneKind::Mixed,
         DatasetFormat::Cornell => SceneKind::Single,
     });
+    let classes = match &a.classes {
+        Some(list) => {
+            let names: Vec<&str> = list.split(',').collect();
+            Some(class_indices(&names).context("--classes")?)
+        }
+        None => None,
+    };
     let mut scene = SceneConfig {
         kind,
         objects: a.objects,
         max_attempts: a.attempts,
+        classes,
         ..SceneConfig::default()
     };
     scene.camera.intrinsics = Intrinsics::realsense_d435(a.size.0, a.size.1);
@@ -197,5 +211,61 @@ mod tests {
         assert!(parse_size("160").is_err());
         assert!(parse_size("1x1").is_err());
         assert!(parse_kind("invisible").is_ok());
+    }
+
+    fn args(line: &[&str]) -> SynthArgs {
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            synth: SynthArgs,
+        }
+        let mut full = vec!["synth"];
+        full.extend_from_slice(line);
+        <Cli as clap::Parser>::try_parse_from(full).unwrap().synth
+    }
+
+    #[test]
+    fn classes_option_restricts_the_objects_and_names_bad_classes() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("d");
+        let out_arg = out.to_str().unwrap();
+        let common = ["vmrd", "--scenes", "4", "--size", "160x120", "--quiet"];
+        let mut line = common.to_vec();
+        line.extend([
+            "--classes",
+            "towel, Apple,cup,mobile phone",
+            "--out",
+            out_arg,
+        ]);
+        assert_eq!(run(args(&line)).unwrap(), ExitCode::SUCCESS);
+        let ds = mtgrasp_data::Dataset::load(&out).unwrap();
+        assert_eq!(
+            ds.classes.len(),
+            31,
+            "the data set keeps the VMRD class list"
+        );
+        let allowed = ["towel", "apple", "cup", "mobile phone"];
+        let mut objects = 0;
+        for s in &ds.samples {
+            for o in &s.objects {
+                assert!(allowed.contains(&ds.classes[o.class].as_str()));
+                objects += 1;
+            }
+        }
+        assert!(objects > 4);
+
+        let mut line = common.to_vec();
+        line.extend(["--classes", "apple,spoon", "--out", out_arg]);
+        let e = format!("{:#}", run(args(&line)).unwrap_err());
+        assert!(e.contains("--classes") && e.contains("\"spoon\""), "{e}");
+        // Mixed scenes hide objects under covers: a list without one is refused.
+        let mut line = common.to_vec();
+        line.extend(["--classes", "apple,cup", "--out", out_arg]);
+        let e = format!("{:#}", run(args(&line)).unwrap_err());
+        assert!(e.contains("cover"), "{e}");
+        line.extend(["--kind", "cluttered"]);
+        let other = dir.path().join("e");
+        *line.iter_mut().find(|s| **s == out_arg).unwrap() = other.to_str().unwrap();
+        assert_eq!(run(args(&line)).unwrap(), ExitCode::SUCCESS);
     }
 }
