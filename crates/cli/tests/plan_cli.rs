@@ -223,3 +223,50 @@ fn readme_example_plan() {
         .collect();
     assert_eq!(classes, ["screwdriver", "remote controller", "notebook"]);
 }
+
+#[test]
+fn min_score_leaves_weak_objects_out_and_keeps_the_record_indices() {
+    let dir = tempfile::tempdir().unwrap();
+    // The knife (object 2) scores 0.2: below the default --min-score 0.25.
+    let weak = STACK.replace('\n', " ").replace(
+        r#""class": "knife", "score": 0.85"#,
+        r#""class": "knife", "score": 0.2"#,
+    );
+    let pred = write(dir.path(), "weak.jsonl", &weak);
+    let order = |extra: &[&str]| -> serde_json::Value {
+        let out = mtgrasp()
+            .args(["plan", "--pred"])
+            .arg(&pred)
+            .args(["--target", "box", "--json"])
+            .args(extra)
+            .assert()
+            .success()
+            .get_output()
+            .stdout
+            .clone();
+        serde_json::from_slice::<serde_json::Value>(&out).unwrap()["order"].clone()
+    };
+    // Without the knife; the cup keeps its index 3 although it is the third object shown.
+    assert_eq!(order(&[]), serde_json::json!([1, 3, 0]));
+    // With every object: the cup (0.8) is now picked before the weak knife.
+    assert_eq!(
+        order(&["--min-score", "0"]),
+        serde_json::json!([3, 2, 1, 0])
+    );
+    mtgrasp()
+        .args(["plan", "--pred"])
+        .arg(&pred)
+        .args(["--target", "2"])
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains(
+            "object 2 (knife) scores 0.200, not above --min-score 0.25",
+        ));
+    mtgrasp()
+        .args(["plan", "--pred"])
+        .arg(&pred)
+        .args(["--target", "box", "--min-score", "1.5"])
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("--min-score must be in [0, 1]"));
+}

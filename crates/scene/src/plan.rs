@@ -125,6 +125,28 @@ pub struct PickPlan {
     pub dropped_relations: Vec<DroppedRelation>,
 }
 
+impl PickPlan {
+    /// The plan with every object index `i` replaced by `map[i]`: the indices of the scene
+    /// a plan was made on mapped to another numbering, e.g. the indices of the predictions
+    /// record that [`Scene::confident_with_indices`] filtered. Indices outside `map` are
+    /// kept as they are.
+    pub fn map_objects(mut self, map: &[usize]) -> Self {
+        let m = |i: &mut usize| *i = map.get(*i).copied().unwrap_or(*i);
+        self.target_object.iter_mut().for_each(m);
+        self.order.iter_mut().for_each(m);
+        self.steps.iter_mut().for_each(|s| m(&mut s.object));
+        if let Target::Index(i) = &mut self.target {
+            m(i);
+        }
+        for d in &mut self.dropped_relations {
+            m(&mut d.relation.parent);
+            m(&mut d.relation.child);
+            d.cycle.iter_mut().for_each(m);
+        }
+        self
+    }
+}
+
 /// Plans the picks that reach `target` in `scene` (see the module documentation).
 /// `last_seen` is where the target was seen in an earlier frame, if known. Errors when an
 /// index target does not exist, or when the scene's relations are invalid.

@@ -94,6 +94,74 @@ impl Scene {
             .collect()
     }
 
+    /// The confident part of the scene, what a robot should act on and a picture should
+    /// show: objects with score above `min_object_score` (their paired grasp kept when its
+    /// score is above `min_grasp_score`), grasps above `min_grasp_score`, and the relations
+    /// (kept and dropped) between kept objects, re-indexed. Order is kept.
+    ///
+    /// The predictions file holds every detection above the evaluation thresholds (0.01,
+    /// as the reference scores); this is the view for planning and drawing. Relations are
+    /// not recomputed: a relation that a low-score object took from a kept one is lost
+    /// here (`mtgrasp predict` avoids that by post-processing the network's output again
+    /// with the confident thresholds). See [`Scene::confident_with_indices`] for the map
+    /// back to this scene's object indices.
+    pub fn confident(&self, min_object_score: f32, min_grasp_score: f32) -> Scene {
+        self.confident_with_indices(min_object_score, min_grasp_score)
+            .0
+    }
+
+    /// [`Scene::confident`], and for each kept object its index in `self` (the objects of a
+    /// post-processed scene are sorted best first, so this is `0..n`; a hand-edited file
+    /// may differ).
+    pub fn confident_with_indices(
+        &self,
+        min_object_score: f32,
+        min_grasp_score: f32,
+    ) -> (Scene, Vec<usize>) {
+        let mut new_index = vec![None; self.objects.len()];
+        let mut objects = Vec::new();
+        let mut original = Vec::new();
+        for (i, o) in self.objects.iter().enumerate() {
+            if o.score > min_object_score {
+                new_index[i] = Some(objects.len());
+                original.push(i);
+                let mut o = o.clone();
+                o.grasp = o.grasp.filter(|g| g.score > min_grasp_score);
+                objects.push(o);
+            }
+        }
+        let remap = |r: &Relation| -> Option<Relation> {
+            Some(Relation {
+                parent: (*new_index.get(r.parent)?)?,
+                child: (*new_index.get(r.child)?)?,
+                score: r.score,
+            })
+        };
+        let scene = Scene {
+            objects,
+            grasps: self
+                .grasps
+                .iter()
+                .filter(|g| g.score > min_grasp_score)
+                .cloned()
+                .collect(),
+            relations: self.relations.iter().filter_map(remap).collect(),
+            dropped_relations: self
+                .dropped_relations
+                .iter()
+                .filter_map(|d| {
+                    let cycle: Option<Vec<usize>> =
+                        d.cycle.iter().map(|&i| *new_index.get(i)?).collect();
+                    Some(DroppedRelation {
+                        relation: remap(&d.relation)?,
+                        cycle: cycle?,
+                    })
+                })
+                .collect(),
+        };
+        (scene, original)
+    }
+
     /// The predictions record of this scene for image `image_id`. Grasps are written best
     /// first even if `grasps` was reordered by hand; dropped relations are not part of the
     /// file format and are left out.
@@ -233,6 +301,80 @@ mod tests {
             }],
             dropped_relations: vec![],
         }
+    }
+
+    #[test]
+    fn confident_view_keeps_strong_objects_and_reindexes_relations() {
+        let mut s = example_scene();
+        // A weak object in front, lying on the apple: indices shift when it goes.
+        s.objects.insert(
+            0,
+            SceneObject {
+                bbox: BBox::new(0.0, 0.0, 20.0, 20.0),
+                class: "pen".into(),
+                score: 0.05,
+                grasp: None,
+                children: vec![],
+                parents: vec!["apple".into()],
+            },
+        );
+        s.relations = vec![
+            Relation {
+                parent: 1,
+                child: 2,
+                score: 0.75,
+            },
+            Relation {
+                parent: 2,
+                child: 0,
+                score: 0.6,
+            },
+        ];
+        s.dropped_relations = vec![
+            DroppedRelation {
+                relation: Relation {
+                    parent: 2,
+                    child: 1,
+                    score: 0.55,
+                },
+                cycle: vec![1, 2, 1],
+            },
+            DroppedRelation {
+                relation: Relation {
+                    parent: 0,
+                    child: 2,
+                    score: 0.52,
+                },
+                cycle: vec![2, 0, 2],
+            },
+        ];
+        let c = s.confident(0.3, 0.5);
+        assert_eq!(
+            c.objects
+                .iter()
+                .map(|o| o.class.as_str())
+                .collect::<Vec<_>>(),
+            ["cup", "apple"]
+        );
+        assert_eq!(
+            c.relations,
+            [Relation {
+                parent: 0,
+                child: 1,
+                score: 0.75
+            }]
+        );
+        assert_eq!(c.dropped_relations.len(), 1);
+        assert_eq!(c.dropped_relations[0].cycle, [0, 1, 0]);
+        assert_eq!(c.dropped_relations[0].relation.child, 0);
+        assert_eq!(s.confident_with_indices(0.3, 0.5).1, [1, 2]);
+        // The 0.2 grasp goes; the cup keeps its 0.9 grasp, which a higher bar removes.
+        assert_eq!(c.grasps.len(), 1);
+        assert!(c.objects[0].grasp.is_some());
+        assert!(s.confident(0.3, 0.95).objects[0].grasp.is_none());
+        // Thresholds below every score keep the scene as it is.
+        assert_eq!(s.confident(0.0, 0.0), s);
+        assert!(s.confident(1.0, 1.0).objects.is_empty());
     }
 
     #[test]

@@ -108,27 +108,46 @@ impl Predictor {
         inputs: &[Vec<f32>],
         transforms: &[InputTransform],
     ) -> Result<(Vec<Scene>, Duration, Duration), TrainError> {
+        let (views, network, post) = self.run_prepared_views(inputs, transforms, &[])?;
+        let scenes = views
+            .into_iter()
+            .filter_map(|v| v.into_iter().next())
+            .collect();
+        Ok((scenes, network, post))
+    }
+
+    /// As [`Predictor::run_prepared`], post-processing each image's detections with
+    /// [`Predictor::postprocess`] and then with each of `extra` (e.g. the higher thresholds
+    /// a robot acts on): `result[image][0]` is the main scene, `result[image][1 + k]` the
+    /// scene of `extra[k]`. Decoding keeps what the lowest of all thresholds keeps.
+    pub fn run_prepared_views(
+        &self,
+        inputs: &[Vec<f32>],
+        transforms: &[InputTransform],
+        extra: &[PostprocessConfig],
+    ) -> Result<(Vec<Vec<Scene>>, Duration, Duration), TrainError> {
         let cfg = self.net.config();
         let t0 = Instant::now();
         let x = stack_inputs(inputs, cfg, &self.device)?;
         let out = self.net.forward(x)?;
         // Decoding reads the outputs back, which is where a lazy backend finishes its
         // work; count the read-back as network time.
-        let min_score = self
-            .postprocess
-            .object_score_threshold
-            .min(self.postprocess.grasp_score_threshold);
+        let configs: Vec<&PostprocessConfig> =
+            std::iter::once(&self.postprocess).chain(extra).collect();
+        let min_score = configs
+            .iter()
+            .map(|c| c.object_score_threshold.min(c.grasp_score_threshold))
+            .fold(f32::INFINITY, f32::min);
         let dets = decode(&out, cfg, min_score)?;
         let t1 = Instant::now();
         let mut scenes = Vec::with_capacity(dets.len());
         for (d, t) in dets.iter().zip(transforms) {
             let d = d.to_image(t);
-            scenes.push(postprocess(
-                &d.objects,
-                &d.grasps,
-                &cfg.classes,
-                &self.postprocess,
-            )?);
+            let views = configs
+                .iter()
+                .map(|c| postprocess(&d.objects, &d.grasps, &cfg.classes, c))
+                .collect::<Result<Vec<Scene>, _>>()?;
+            scenes.push(views);
         }
         Ok((scenes, t1 - t0, t1.elapsed()))
     }
@@ -141,18 +160,34 @@ impl Predictor {
         rgb: &RgbImage,
         depth: Option<&DepthImage>,
     ) -> Result<(Scene, Timings), TrainError> {
+        let (views, timings) = self.predict_views(rgb, depth, &[])?;
+        let scene = views
+            .into_iter()
+            .next()
+            .ok_or_else(|| TrainError::Run("the network returned no output".into()))?;
+        Ok((scene, timings))
+    }
+
+    /// As [`Predictor::predict`], with the extra post-processing views of
+    /// [`Predictor::run_prepared_views`]: `[main scene, scene of extra[0], ...]`.
+    pub fn predict_views(
+        &self,
+        rgb: &RgbImage,
+        depth: Option<&DepthImage>,
+        extra: &[PostprocessConfig],
+    ) -> Result<(Vec<Scene>, Timings), TrainError> {
         let cfg = self.net.config();
         let t0 = Instant::now();
         let (w, h) = rgb.dimensions();
         let transform = InputTransform::for_image(w, h, cfg);
         let input = prepare_chw(rgb, depth, &transform, cfg)?;
         let preprocess = t0.elapsed();
-        let (mut scenes, network, post) = self.run_prepared(&[input], &[transform])?;
-        let scene = scenes
+        let (mut views, network, post) = self.run_prepared_views(&[input], &[transform], extra)?;
+        let views = views
             .pop()
             .ok_or_else(|| TrainError::Run("the network returned no output".into()))?;
         Ok((
-            scene,
+            views,
             Timings {
                 preprocess,
                 network,

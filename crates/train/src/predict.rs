@@ -17,7 +17,7 @@ use mtgrasp_data::image_io::{RgbImage, load_depth};
 use mtgrasp_model::{Device, colour_image};
 use mtgrasp_scene::draw::{DrawStyle, draw_scene, output_file_name, save_png};
 use mtgrasp_scene::{
-    PickPlan, PostprocessConfig, PredictionRecord, Target, plan_pick, write_predictions,
+    PickPlan, PostprocessConfig, PredictionRecord, Scene, Target, plan_pick, write_predictions,
 };
 use std::path::{Path, PathBuf};
 
@@ -38,8 +38,13 @@ pub struct PredictRequest {
     pub out: PathBuf,
     /// burn backend name (`flex`, `cuda`, `wgpu`).
     pub device: String,
-    /// Post-processing thresholds.
+    /// Post-processing thresholds of the predictions file (the evaluation keeps every
+    /// detection above them: 0.01 by default, as the reference).
     pub postprocess: PostprocessConfig,
+    /// The pictures and the pick plan show objects and grasps scoring above this (and above
+    /// the thresholds of `postprocess`): what a robot should act on. The network's output
+    /// is post-processed again with it, so relations are found among these objects only.
+    pub min_score: f32,
 }
 
 /// The outcome for one image.
@@ -51,8 +56,11 @@ pub struct ImageResult {
     pub id: String,
     /// The predictions record.
     pub record: PredictionRecord,
-    /// The pick plan, with a target.
+    /// The pick plan, with a target (made from the objects above
+    /// [`PredictRequest::min_score`]).
     pub plan: Option<PickPlan>,
+    /// How many objects score above [`PredictRequest::min_score`]: those drawn and planned.
+    pub shown_objects: usize,
     /// Where the time went.
     pub timings: Timings,
     /// Things worth telling the user (alpha dropped, depth ignored).
@@ -175,6 +183,17 @@ pub fn predict_images(
     }
     let device: Device = mtgrasp_model::device_from_name(&req.device)?;
     let (predictor, weights) = Predictor::load(&req.weights, device, req.postprocess.clone())?;
+    if !(0.0..=1.0).contains(&req.min_score) {
+        return Err(TrainError::Run(format!(
+            "the score for pictures and plans must be in [0, 1], got {}",
+            req.min_score
+        )));
+    }
+    let confident = PostprocessConfig {
+        object_score_threshold: req.min_score.max(req.postprocess.object_score_threshold),
+        grasp_score_threshold: req.min_score.max(req.postprocess.grasp_score_threshold),
+        ..req.postprocess.clone()
+    };
     let needs_depth = predictor.config().input.mode.needs_depth();
     let mode = predictor.config().input.mode;
     let mut results = Vec::with_capacity(images.len());
@@ -219,14 +238,17 @@ pub fn predict_images(
                 Some(depth)
             }
         };
-        let (scene, timings) = predictor
-            .predict(&rgb, depth.as_ref())
+        let (views, timings) = predictor
+            .predict_views(&rgb, depth.as_ref(), std::slice::from_ref(&confident))
             .map_err(|e| TrainError::file(path, e.to_string()))?;
+        let [scene, shown]: [Scene; 2] = views
+            .try_into()
+            .map_err(|_| TrainError::Run("post-processing returned no scene".into()))?;
         let plan = match &req.target {
-            Some(t) => Some(plan_pick(&scene, &id, t, None)?),
+            Some(t) => Some(plan_pick(&shown, &id, t, None)?),
             None => None,
         };
-        draw_scene(&mut rgb, &scene, plan.as_ref(), &DrawStyle::default());
+        draw_scene(&mut rgb, &shown, plan.as_ref(), &DrawStyle::default());
         let drawing = req.out.join(output_file_name(&id));
         save_png(&drawing, &rgb).map_err(|e| TrainError::file(&e.path, e.message))?;
         if let Some(p) = &plan {
@@ -239,6 +261,7 @@ pub fn predict_images(
             mtgrasp_data::atomic::write_atomic_bytes(&file, &json)?;
         }
         let result = ImageResult {
+            shown_objects: shown.objects.len(),
             path: path.clone(),
             record: scene.to_record(&id),
             id,

@@ -2,8 +2,9 @@
 //! subcommands (each printed before it runs, so it can be typed by hand):
 //!
 //! 1. `mtgrasp synth vmrd` — simulated piles (cluttered, stacking, invisible-target scenes)
-//!    in VMRD layout, with a train / test image set;
-//! 2. `mtgrasp train` — the tiny multi-task network of `configs/vmrd-tiny.toml` on the
+//!    of 8 of the 31 VMRD classes ([`DEMO_CLASSES`]) in VMRD layout, with a train / test
+//!    image set;
+//! 2. `mtgrasp train` — the small multi-task network of `configs/vmrd-demo.toml` on the
 //!    `trainval` images;
 //! 3. `mtgrasp predict` — the trained network on the `test` images: predictions file,
 //!    annotated pictures and the pick plan for a target class;
@@ -19,8 +20,14 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-/// The tiny VMRD configuration shipped in `configs/`, the demo's starting point.
-const VMRD_TINY: &str = include_str!("../../../../configs/vmrd-tiny.toml");
+/// The demo's training configuration shipped in `configs/`, the demo's starting point.
+const VMRD_DEMO: &str = include_str!("../../../../configs/vmrd-demo.toml");
+
+/// The classes of the demo's piles: 8 of the 31 VMRD classes that differ in shape and
+/// colour, with a cover (towel, box) and objects that fit under it (apple, tape,
+/// screwdriver) for the invisible-target scenes. A CPU learns them in minutes; all 31 need
+/// far more data and training (`--classes all`).
+pub const DEMO_CLASSES: &str = "box,banana,apple,cup,screwdriver,tape,bottle,towel";
 
 /// Arguments of `mtgrasp demo`.
 #[derive(Args)]
@@ -29,10 +36,14 @@ pub struct DemoArgs {
     #[arg(long, value_name = "DIR", default_value = "mtgrasp-demo")]
     pub out: PathBuf,
     /// Simulated scenes (10% go to the test set).
-    #[arg(long, default_value_t = 400)]
+    #[arg(long, default_value_t = 1500)]
     pub scenes: u64,
+    /// Classes of the simulated objects (comma-separated VMRD class names), or `all` for
+    /// the 31 VMRD classes.
+    #[arg(long, default_value = DEMO_CLASSES)]
+    pub classes: String,
     /// Training epochs.
-    #[arg(long, default_value_t = 30)]
+    #[arg(long, default_value_t = 7)]
     pub epochs: u32,
     /// Seed of the simulation and of the training run.
     #[arg(long, default_value_t = 1)]
@@ -63,16 +74,16 @@ fn arg(p: &Path) -> String {
     p.display().to_string()
 }
 
-/// The demo's training configuration: `configs/vmrd-tiny.toml` with the demo's data set,
+/// The demo's training configuration: `configs/vmrd-demo.toml` with the demo's data set,
 /// split (VMRD's own image sets), epochs, seed, device and output folder.
 fn demo_config(a: &DemoArgs, data: &Path, run: &Path) -> anyhow::Result<String> {
     let mut table: toml::Table =
-        toml::from_str(VMRD_TINY).context("the built-in configs/vmrd-tiny.toml")?;
+        toml::from_str(VMRD_DEMO).context("the built-in configs/vmrd-demo.toml")?;
     let section = |t: &mut toml::Table, name: &str| -> anyhow::Result<toml::Table> {
         match t.remove(name) {
             Some(toml::Value::Table(s)) => Ok(s),
             None => Ok(toml::Table::new()),
-            Some(_) => anyhow::bail!("configs/vmrd-tiny.toml: [{name}] is not a table"),
+            Some(_) => anyhow::bail!("configs/vmrd-demo.toml: [{name}] is not a table"),
         }
     };
     let mut d = section(&mut table, "data")?;
@@ -87,7 +98,7 @@ fn demo_config(a: &DemoArgs, data: &Path, run: &Path) -> anyhow::Result<String> 
     t.insert("out".into(), arg(run).into());
     table.insert("train".into(), t.into());
     Ok(format!(
-        "# Written by `mtgrasp demo` from configs/vmrd-tiny.toml.\n{}",
+        "# Written by `mtgrasp demo` from configs/vmrd-demo.toml.\n{}",
         toml::to_string(&table)?
     ))
 }
@@ -113,7 +124,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     let images = a.out.join("test-images");
     let predict = a.out.join("predict");
     println!(
-        "mtgrasp demo: simulate {} piles, train a tiny multi-task network for {} epochs, \
+        "mtgrasp demo: simulate {} piles, train a small multi-task network for {} epochs, \
          then detect, reason, grasp and plan on the held-out scenes (output in {})",
         a.scenes,
         a.epochs,
@@ -123,6 +134,9 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     let mut synth: Vec<String> = ["synth", "vmrd", "--kind", "mixed", "--size", "320x240"]
         .map(String::from)
         .to_vec();
+    if a.classes.trim() != "all" {
+        synth.extend(["--classes".into(), a.classes.clone()]);
+    }
     synth.extend([
         "--scenes".into(),
         a.scenes.to_string(),
@@ -209,6 +223,7 @@ mod tests {
         let a = DemoArgs {
             out: "o".into(),
             scenes: 10,
+            classes: DEMO_CLASSES.into(),
             epochs: 3,
             seed: 5,
             target: None,

@@ -9,3 +9,8 @@ pub mod plan;
 pub mod predict;
 pub mod synth;
 pub mod train;
+
+/// Score above which `predict`, `plan` and `draw` show and plan objects and grasps by
+/// default: Darknet's detection threshold (`-thresh 0.25`). Evaluation uses everything above
+/// 0.01, as the reference does.
+pub const DEFAULT_MIN_SCORE: f32 = 0.25;

@@ -28,6 +28,11 @@ pub struct PlanArgs {
     /// what to remove first when the target is not visible.
     #[arg(long, value_name = "XMIN,YMIN,XMAX,YMAX", value_parser = parse_bbox)]
     pub last_seen: Option<BBox>,
+    /// Plan with the objects and grasps scoring above this only (a predictions file keeps
+    /// everything above 0.01 for evaluation); 0 uses every object of the record. Object
+    /// indices in the plan are the record's either way.
+    #[arg(long, default_value_t = crate::cmd::DEFAULT_MIN_SCORE)]
+    pub min_score: f32,
     /// Print the plan as one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
@@ -49,6 +54,46 @@ pub struct DrawArgs {
     /// Also number the pick order for this target (class name or object index).
     #[arg(long, value_name = "CLASS_OR_INDEX")]
     pub target: Option<Target>,
+    /// Draw (and plan with) the objects and grasps scoring above this only; 0 draws every
+    /// detection of the file.
+    #[arg(long, default_value_t = crate::cmd::DEFAULT_MIN_SCORE)]
+    pub min_score: f32,
+}
+
+fn check_min_score(v: f32) -> anyhow::Result<()> {
+    if !(0.0..=1.0).contains(&v) {
+        bail!("--min-score must be in [0, 1], got {v}");
+    }
+    Ok(())
+}
+
+/// The part of `scene` scoring above `min_score`, the map from its object indices to
+/// `scene`'s, and `target` in its numbering (an index target must score above `min_score`).
+fn confident_view(
+    scene: &Scene,
+    target: Option<&Target>,
+    min_score: f32,
+) -> anyhow::Result<(Scene, Vec<usize>, Option<Target>)> {
+    let (shown, original) = scene.confident_with_indices(min_score, min_score);
+    let target = match target {
+        Some(Target::Index(i)) => {
+            // An index past the record's objects is past the view's too: the planner
+            // names it.
+            let Some(o) = scene.objects.get(*i) else {
+                return Ok((shown, original, Some(Target::Index(*i))));
+            };
+            let Some(k) = original.iter().position(|j| j == i) else {
+                bail!(
+                    "object {i} ({}) scores {:.3}, not above --min-score {min_score}",
+                    o.class,
+                    o.score
+                );
+            };
+            Some(Target::Index(k))
+        }
+        t => t.cloned(),
+    };
+    Ok((shown, original, target))
 }
 
 fn parse_bbox(s: &str) -> Result<BBox, String> {
@@ -169,7 +214,11 @@ pub fn run_plan(a: PlanArgs) -> anyhow::Result<ExitCode> {
     {
         eprintln!("warning: \"{c}\" is not a VMRD class, and no detected object has it");
     }
-    let plan = plan_pick(&scene, &record.image, &a.target, a.last_seen.as_ref())?;
+    check_min_score(a.min_score)?;
+    let (shown, original, target) = confident_view(&scene, Some(&a.target), a.min_score)?;
+    let target = target.unwrap_or_else(|| a.target.clone());
+    let plan =
+        plan_pick(&shown, &record.image, &target, a.last_seen.as_ref())?.map_objects(&original);
     if a.json {
         println!("{}", serde_json::to_string(&plan)?);
     } else {
@@ -187,11 +236,12 @@ fn draw_record(
     let image_path = find_image(&a.images, &record.image)?;
     let mut img = load_image(&image_path)?;
     let scene = Scene::from_record(record)?;
-    let plan = match &a.target {
-        Some(t) => Some(plan_pick(&scene, &record.image, t, None)?),
+    let (shown, _, target) = confident_view(&scene, a.target.as_ref(), a.min_score)?;
+    let plan = match &target {
+        Some(t) => Some(plan_pick(&shown, &record.image, t, None)?),
         None => None,
     };
-    draw_scene(&mut img, &scene, plan.as_ref(), style);
+    draw_scene(&mut img, &shown, plan.as_ref(), style);
     let out = a.out.join(output_file_name(&record.image));
     save_png(&out, &img)?;
     Ok(out)
@@ -199,6 +249,7 @@ fn draw_record(
 
 /// Runs `mtgrasp draw`.
 pub fn run_draw(a: DrawArgs) -> anyhow::Result<ExitCode> {
+    check_min_score(a.min_score)?;
     let records = read_predictions(&a.pred)?;
     if !a.images.is_dir() {
         bail!("{}: not a folder (--images)", a.images.display());

@@ -38,6 +38,11 @@ pub struct PredictArgs {
     /// Keep grasps whose score is above this.
     #[arg(long, default_value_t = PostprocessConfig::default().grasp_score_threshold)]
     pub grasp_threshold: f32,
+    /// The pictures and the pick plan show objects and grasps scoring above this, what a
+    /// robot should act on (Darknet's default detection threshold); the predictions file
+    /// keeps everything above --object-threshold / --grasp-threshold for `mtgrasp eval`.
+    #[arg(long, default_value_t = crate::cmd::DEFAULT_MIN_SCORE)]
+    pub min_score: f32,
 }
 
 fn ms(d: std::time::Duration) -> f64 {
@@ -96,6 +101,7 @@ pub fn run(a: PredictArgs) -> anyhow::Result<ExitCode> {
         out: a.out,
         device: a.device,
         postprocess,
+        min_score: a.min_score,
     };
     let summary = predict_images(&req, |r| {
         let best = r.record.grasps.first().map_or("no grasp".to_string(), |g| {
@@ -103,9 +109,11 @@ pub fn run(a: PredictArgs) -> anyhow::Result<ExitCode> {
         });
         let t = &r.timings;
         println!(
-            "{}: {} objects, {} grasps ({best}); preprocess {:.1} ms, network {:.1} ms, post-process {:.1} ms",
+            "{}: {} objects ({} above {}), {} grasps ({best}); preprocess {:.1} ms, network {:.1} ms, post-process {:.1} ms",
             r.id,
             r.record.objects.len(),
+            r.shown_objects,
+            a.min_score,
             r.record.grasps.len(),
             ms(t.preprocess),
             ms(t.network),

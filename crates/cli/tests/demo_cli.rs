@@ -1,0 +1,50 @@
+//! End-to-end test of `mtgrasp demo` at a tiny size: every step of the chain runs for real
+//! (synth, train, predict, eval) and leaves its outputs.
+
+use assert_cmd::Command;
+use predicates::prelude::*;
+
+#[test]
+fn tiny_demo_runs_the_whole_chain() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo");
+    let run = || {
+        Command::cargo_bin("mtgrasp")
+            .unwrap()
+            .args(["demo", "--scenes", "30", "--epochs", "1", "--out"])
+            .arg(&out)
+            .assert()
+            .success()
+    };
+    run()
+        .stdout(predicate::str::contains("$ mtgrasp synth vmrd"))
+        .stdout(predicate::str::contains("--classes box,banana,apple"))
+        .stdout(predicate::str::contains("$ mtgrasp train --config"))
+        .stdout(predicate::str::contains("$ mtgrasp predict"))
+        .stdout(predicate::str::contains("$ mtgrasp eval vmrd"))
+        .stdout(predicate::str::contains("mAPg"));
+    for f in [
+        "demo-train.toml",
+        "data/synth.json",
+        "run/metrics.csv",
+        "run/curves.png",
+        "predict/predictions.jsonl",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let test = std::fs::read_to_string(out.join("data/ImageSets/Main/test.txt")).unwrap();
+    let first = test.lines().next().expect("a test image");
+    assert!(out.join("predict").join(format!("{first}.png")).is_file());
+    // Only the chosen classes occur in the simulated piles.
+    let ds = mtgrasp_data::Dataset::load(out.join("data")).unwrap();
+    let allowed: Vec<&str> = "box,banana,apple,cup,screwdriver,tape,bottle,towel"
+        .split(',')
+        .collect();
+    assert!(ds.samples.iter().all(|s| {
+        s.objects
+            .iter()
+            .all(|o| allowed.contains(&ds.classes[o.class].as_str()))
+    }));
+    // Running it again resumes every step: the finished training is not redone.
+    run().stdout(predicate::str::contains("--resume"));
+}
