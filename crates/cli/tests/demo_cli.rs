@@ -37,7 +37,7 @@ fn tiny_demo_runs_the_whole_chain() {
     assert!(out.join("predict").join(format!("{first}.png")).is_file());
     // Only the chosen classes occur in the simulated piles.
     let ds = mtgrasp_data::Dataset::load(out.join("data")).unwrap();
-    let allowed: Vec<&str> = "box,banana,apple,cup,screwdriver,tape,bottle,towel"
+    let allowed: Vec<&str> = "box,banana,apple,cup,screwdriver,tape,bottle,umbrella"
         .split(',')
         .collect();
     assert!(ds.samples.iter().all(|s| {

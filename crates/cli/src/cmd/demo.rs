@@ -24,10 +24,11 @@ use std::process::ExitCode;
 const VMRD_DEMO: &str = include_str!("../../../../configs/vmrd-demo.toml");
 
 /// The classes of the demo's piles: 8 of the 31 VMRD classes that differ in shape and
-/// colour, with a cover (towel, box) and objects that fit under it (apple, tape,
+/// colour and that the simulated gripper can grasp (flat, wide towels, paper and notebooks
+/// mostly get no grasp), with a cover (box) and objects that fit under it (apple, tape,
 /// screwdriver) for the invisible-target scenes. A CPU learns them in minutes; all 31 need
 /// far more data and training (`--classes all`).
-pub const DEMO_CLASSES: &str = "box,banana,apple,cup,screwdriver,tape,bottle,towel";
+pub const DEMO_CLASSES: &str = "box,banana,apple,cup,screwdriver,tape,bottle,umbrella";
 
 /// Arguments of `mtgrasp demo`.
 #[derive(Args)]
