@@ -8,6 +8,15 @@ fn mtgrasp() -> Command {
     Command::cargo_bin("mtgrasp").unwrap()
 }
 
+/// `mtgrasp plan --pred PRED ARGS...`, run.
+fn plan(pred: &Path, args: &[&str]) -> assert_cmd::assert::Assert {
+    mtgrasp()
+        .args(["plan", "--pred"])
+        .arg(pred)
+        .args(args)
+        .assert()
+}
+
 fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
     let p = dir.join(name);
     std::fs::write(&p, text).unwrap();
@@ -31,11 +40,7 @@ const STACK: &str = r#"{"image": "00001", "grasps": [{"corners": [[100,95],[140,
 fn json_plan_for_a_three_level_stack() {
     let dir = tempfile::tempdir().unwrap();
     let pred = write(dir.path(), "p.jsonl", &STACK.replace('\n', " "));
-    let out = mtgrasp()
-        .args(["plan", "--pred"])
-        .arg(&pred)
-        .args(["--target", "box", "--json"])
-        .assert()
+    let out = plan(&pred, &["--target", "box", "--json"])
         .success()
         .get_output()
         .stdout
@@ -65,11 +70,7 @@ fn json_plan_for_a_three_level_stack() {
 fn text_plan_names_steps_grasps_and_dropped_relations() {
     let dir = tempfile::tempdir().unwrap();
     let pred = write(dir.path(), "p.jsonl", &STACK.replace('\n', " "));
-    mtgrasp()
-        .args(["plan", "--pred"])
-        .arg(&pred)
-        .args(["--target", "toothpaste"])
-        .assert()
+    plan(&pred, &["--target", "toothpaste"])
         .success()
         .stdout(predicate::str::contains("pick order: 2 -> 1"))
         .stdout(predicate::str::contains(
@@ -78,11 +79,7 @@ fn text_plan_names_steps_grasps_and_dropped_relations() {
         .stdout(predicate::str::contains("2. object 1 toothpaste"))
         .stdout(predicate::str::contains("to break the cycle 0 on 3 on 0"));
     // By index: the cup (3), which has no grasp.
-    mtgrasp()
-        .args(["plan", "--pred"])
-        .arg(&pred)
-        .args(["--target", "3"])
-        .assert()
+    plan(&pred, &["--target", "3"])
         .success()
         .stdout(predicate::str::contains("no grasp detected"));
 }
@@ -92,21 +89,20 @@ fn invisible_target_proposes_what_to_remove() {
     let dir = tempfile::tempdir().unwrap();
     let pred = write(dir.path(), "p.jsonl", &STACK.replace('\n', " "));
     // Last seen under the toothpaste: remove the knife, then the toothpaste.
-    let out = mtgrasp()
-        .args(["plan", "--pred"])
-        .arg(&pred)
-        .args([
+    let out = plan(
+        &pred,
+        &[
             "--target",
             "watch",
             "--last-seen",
             "55,55,195,100",
             "--json",
-        ])
-        .assert()
-        .success()
-        .get_output()
-        .stdout
-        .clone();
+        ],
+    )
+    .success()
+    .get_output()
+    .stdout
+    .clone();
     let v: serde_json::Value = serde_json::from_slice(&out).unwrap();
     assert_eq!(v["target_visible"], false);
     // The box covers the last-seen box as fully as the toothpaste does: the toothpaste is
@@ -114,11 +110,7 @@ fn invisible_target_proposes_what_to_remove() {
     assert_eq!(v["order"], serde_json::json!([2, 1]));
     assert_eq!(v["steps"][0]["reason"], "above_candidate");
     assert_eq!(v["steps"][1]["reason"], "covers_last_seen");
-    mtgrasp()
-        .args(["plan", "--pred"])
-        .arg(&pred)
-        .args(["--target", "watch"])
-        .assert()
+    plan(&pred, &["--target", "watch"])
         .success()
         .stdout(predicate::str::contains(
             "target \"watch\" not visible; remove object 2 (knife) first",
@@ -130,44 +122,24 @@ fn record_choice_and_errors() {
     let dir = tempfile::tempdir().unwrap();
     let two = format!("{}\n{{\"image\": \"00002\"}}\n", STACK.replace('\n', " "));
     let pred = write(dir.path(), "two.jsonl", &two);
-    mtgrasp()
-        .args(["plan", "--pred"])
-        .arg(&pred)
-        .args(["--target", "box"])
-        .assert()
+    plan(&pred, &["--target", "box"])
         .failure()
         .stderr(predicate::str::contains(
             "has 2 records: pass --image ID (e.g. 00001, 00002)",
         ));
-    mtgrasp()
-        .args(["plan", "--pred"])
-        .arg(&pred)
-        .args(["--target", "box", "--image", "00009"])
-        .assert()
+    plan(&pred, &["--target", "box", "--image", "00009"])
         .failure()
         .stderr(predicate::str::contains("no record for image \"00009\""));
     // A record with no detections at all: the target is simply not visible.
-    mtgrasp()
-        .args(["plan", "--pred"])
-        .arg(&pred)
-        .args(["--target", "box", "--image", "00002"])
-        .assert()
+    plan(&pred, &["--target", "box", "--image", "00002"])
         .success()
         .stdout(predicate::str::contains("nothing is detected"));
-    mtgrasp()
-        .args(["plan", "--pred"])
-        .arg(&pred)
-        .args(["--target", "7", "--image", "00001"])
-        .assert()
+    plan(&pred, &["--target", "7", "--image", "00001"])
         .failure()
         .stderr(predicate::str::contains("target object 7 does not exist"));
     // An empty predictions file.
     let empty = write(dir.path(), "empty.jsonl", "");
-    mtgrasp()
-        .args(["plan", "--pred"])
-        .arg(&empty)
-        .args(["--target", "box"])
-        .assert()
+    plan(&empty, &["--target", "box"])
         .failure()
         .stderr(predicate::str::contains("no records"));
     // A malformed line names the file and the line.
@@ -176,24 +148,11 @@ fn record_choice_and_errors() {
         "bad.jsonl",
         "{\"image\": \"a\"}\n{\"image\": 3}\n",
     );
-    mtgrasp()
-        .args(["plan", "--pred"])
-        .arg(&bad)
-        .args(["--target", "box", "--image", "a"])
-        .assert()
+    plan(&bad, &["--target", "box", "--image", "a"])
         .failure()
         .stderr(predicate::str::contains("bad.jsonl:2:"));
-    mtgrasp()
-        .args(["plan", "--pred"])
-        .arg(&pred)
-        .args(["--target", "box", "--last-seen", "1,2,3"])
-        .assert()
-        .failure();
-    mtgrasp()
-        .args(["plan", "--pred"])
-        .arg(dir.path().join("missing.jsonl"))
-        .args(["--target", "box"])
-        .assert()
+    plan(&pred, &["--target", "box", "--last-seen", "1,2,3"]).failure();
+    plan(&dir.path().join("missing.jsonl"), &["--target", "box"])
         .failure()
         .stderr(predicate::str::contains("missing.jsonl"));
 }
@@ -203,11 +162,7 @@ fn record_choice_and_errors() {
 #[test]
 fn readme_example_plan() {
     let pred = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/plan/predictions.jsonl");
-    let out = mtgrasp()
-        .args(["plan", "--pred"])
-        .arg(&pred)
-        .args(["--target", "notebook", "--json"])
-        .assert()
+    let out = plan(&pred, &["--target", "notebook", "--json"])
         .success()
         .get_output()
         .stdout
@@ -234,12 +189,7 @@ fn min_score_leaves_weak_objects_out_and_keeps_the_record_indices() {
     );
     let pred = write(dir.path(), "weak.jsonl", &weak);
     let order = |extra: &[&str]| -> serde_json::Value {
-        let out = mtgrasp()
-            .args(["plan", "--pred"])
-            .arg(&pred)
-            .args(["--target", "box", "--json"])
-            .args(extra)
-            .assert()
+        let out = plan(&pred, &[&["--target", "box", "--json"][..], extra].concat())
             .success()
             .get_output()
             .stdout
@@ -253,20 +203,12 @@ fn min_score_leaves_weak_objects_out_and_keeps_the_record_indices() {
         order(&["--min-score", "0"]),
         serde_json::json!([3, 2, 1, 0])
     );
-    mtgrasp()
-        .args(["plan", "--pred"])
-        .arg(&pred)
-        .args(["--target", "2"])
-        .assert()
+    plan(&pred, &["--target", "2"])
         .failure()
         .stderr(predicate::str::contains(
             "object 2 (knife) scores 0.200, not above --min-score 0.25",
         ));
-    mtgrasp()
-        .args(["plan", "--pred"])
-        .arg(&pred)
-        .args(["--target", "box", "--min-score", "1.5"])
-        .assert()
+    plan(&pred, &["--target", "box", "--min-score", "1.5"])
         .failure()
         .stderr(predicate::str::contains("--min-score must be in [0, 1]"));
 }
