@@ -128,7 +128,7 @@ pub struct PickPlan {
 impl PickPlan {
     /// The plan with every object index `i` replaced by `map[i]`: the indices of the scene
     /// a plan was made on mapped to another numbering, e.g. the indices of the predictions
-    /// record that [`Scene::confident_with_indices`] filtered. Indices outside `map` are
+    /// record that [`Scene::confident`] filtered. Indices outside `map` are
     /// kept as they are.
     pub fn map_objects(mut self, map: &[usize]) -> Self {
         let m = |i: &mut usize| *i = map.get(*i).copied().unwrap_or(*i);

@@ -103,21 +103,12 @@ impl Scene {
     /// as the reference scores); this is the view for planning and drawing. Relations are
     /// not recomputed: a relation that a low-score object took from a kept one is lost
     /// here (`mtgrasp predict` avoids that by post-processing the network's output again
-    /// with the confident thresholds). See [`Scene::confident_with_indices`] for the map
-    /// back to this scene's object indices.
-    pub fn confident(&self, min_object_score: f32, min_grasp_score: f32) -> Scene {
-        self.confident_with_indices(min_object_score, min_grasp_score)
-            .0
-    }
-
-    /// [`Scene::confident`], and for each kept object its index in `self` (the objects of a
+    /// with the confident thresholds).
+    ///
+    /// Also returns, for each kept object, its index in `self`: the objects of a
     /// post-processed scene are sorted best first, so this is `0..n`; a hand-edited file
-    /// may differ).
-    pub fn confident_with_indices(
-        &self,
-        min_object_score: f32,
-        min_grasp_score: f32,
-    ) -> (Scene, Vec<usize>) {
+    /// may differ.
+    pub fn confident(&self, min_object_score: f32, min_grasp_score: f32) -> (Scene, Vec<usize>) {
         let mut new_index = vec![None; self.objects.len()];
         let mut objects = Vec::new();
         let mut original = Vec::new();
@@ -348,7 +339,7 @@ mod tests {
                 cycle: vec![2, 0, 2],
             },
         ];
-        let c = s.confident(0.3, 0.5);
+        let c = s.confident(0.3, 0.5).0;
         assert_eq!(
             c.objects
                 .iter()
@@ -367,14 +358,14 @@ mod tests {
         assert_eq!(c.dropped_relations.len(), 1);
         assert_eq!(c.dropped_relations[0].cycle, [0, 1, 0]);
         assert_eq!(c.dropped_relations[0].relation.child, 0);
-        assert_eq!(s.confident_with_indices(0.3, 0.5).1, [1, 2]);
+        assert_eq!(s.confident(0.3, 0.5).1, [1, 2]);
         // The 0.2 grasp goes; the cup keeps its 0.9 grasp, which a higher bar removes.
         assert_eq!(c.grasps.len(), 1);
         assert!(c.objects[0].grasp.is_some());
-        assert!(s.confident(0.3, 0.95).objects[0].grasp.is_none());
+        assert!(s.confident(0.3, 0.95).0.objects[0].grasp.is_none());
         // Thresholds below every score keep the scene as it is.
-        assert_eq!(s.confident(0.0, 0.0), s);
-        assert!(s.confident(1.0, 1.0).objects.is_empty());
+        assert_eq!(s.confident(0.0, 0.0).0, s);
+        assert!(s.confident(1.0, 1.0).0.objects.is_empty());
     }
 
     #[test]

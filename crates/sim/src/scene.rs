@@ -203,11 +203,7 @@ impl SceneConfig {
             _ => false,
         };
         if hides {
-            let has = |names: &[&str]| {
-                names
-                    .iter()
-                    .any(|n| class_index(&VMRD_CLASSES, n).is_some_and(|c| list.contains(&c)))
-            };
+            let has = |names: &[&str]| !classes_in_pool(names, list).is_empty();
             if !has(&COVER_CLASSES) || !has(&HIDEABLE_CLASSES) {
                 return Err(SimError::invalid(format!(
                     "{} scenes hide a small object under a cover: the class list needs one of \
@@ -683,20 +679,25 @@ pub const HIDEABLE_CLASSES: [&str; 14] = [
     "screwdriver",
 ];
 
+/// The class indices of `names` (VMRD class names) that are in `pool`, in `names` order.
+fn classes_in_pool(names: &[&str], pool: &[usize]) -> Vec<usize> {
+    names
+        .iter()
+        .filter_map(|n| class_index(&VMRD_CLASSES, n))
+        .filter(|c| pool.contains(c))
+        .collect()
+}
+
 /// A cover object and a target (with its rest rotation) that fits under it with margin,
 /// both of classes in `pool`.
 fn cover_and_target(
     rng: &mut ChaCha8Rng,
     pool: &[usize],
 ) -> Result<(ObjectModel, (ObjectModel, Quat)), SimError> {
-    let allowed = |names: &[&str]| -> Vec<usize> {
-        names
-            .iter()
-            .filter_map(|n| class_index(&VMRD_CLASSES, n))
-            .filter(|c| pool.contains(c))
-            .collect()
-    };
-    let (covers, hideable) = (allowed(&COVER_CLASSES), allowed(&HIDEABLE_CLASSES));
+    let (covers, hideable) = (
+        classes_in_pool(&COVER_CLASSES, pool),
+        classes_in_pool(&HIDEABLE_CLASSES, pool),
+    );
     if covers.is_empty() || hideable.is_empty() {
         return Err(SimError::invalid(
             "invisible scenes need a cover class and a hideable class in the class list",

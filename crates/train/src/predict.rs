@@ -165,6 +165,17 @@ pub fn predict_images(
     req: &PredictRequest,
     mut on_image: impl FnMut(&ImageResult),
 ) -> Result<PredictSummary, TrainError> {
+    if !(0.0..=1.0).contains(&req.min_score) {
+        return Err(TrainError::Run(format!(
+            "the score for pictures and plans must be in [0, 1], got {}",
+            req.min_score
+        )));
+    }
+    let confident = PostprocessConfig {
+        object_score_threshold: req.min_score.max(req.postprocess.object_score_threshold),
+        grasp_score_threshold: req.min_score.max(req.postprocess.grasp_score_threshold),
+        ..req.postprocess.clone()
+    };
     let images = list_images(&req.image)?;
     let single = req.image.is_file();
     if let Some(d) = &req.depth {
@@ -183,17 +194,6 @@ pub fn predict_images(
     }
     let device: Device = mtgrasp_model::device_from_name(&req.device)?;
     let (predictor, weights) = Predictor::load(&req.weights, device, req.postprocess.clone())?;
-    if !(0.0..=1.0).contains(&req.min_score) {
-        return Err(TrainError::Run(format!(
-            "the score for pictures and plans must be in [0, 1], got {}",
-            req.min_score
-        )));
-    }
-    let confident = PostprocessConfig {
-        object_score_threshold: req.min_score.max(req.postprocess.object_score_threshold),
-        grasp_score_threshold: req.min_score.max(req.postprocess.grasp_score_threshold),
-        ..req.postprocess.clone()
-    };
     let needs_depth = predictor.config().input.mode.needs_depth();
     let mode = predictor.config().input.mode;
     let mut results = Vec::with_capacity(images.len());

@@ -74,7 +74,7 @@ fn confident_view(
     target: Option<&Target>,
     min_score: f32,
 ) -> anyhow::Result<(Scene, Vec<usize>, Option<Target>)> {
-    let (shown, original) = scene.confident_with_indices(min_score, min_score);
+    let (shown, original) = scene.confident(min_score, min_score);
     let target = match target {
         Some(Target::Index(i)) => {
             // An index past the record's objects is past the view's too: the planner
