@@ -2,7 +2,7 @@
 //! plotters' bitmap backend and the DejaVu Sans font embedded by the `dejavu` crate (no
 //! system fonts are looked up).
 
-use crate::history::EpochRecord;
+use crate::history::{EpochRecord, column_names};
 use mtgrasp_data::DataError;
 use mtgrasp_data::image_io::{RgbImage, save_rgb};
 use plotters::prelude::*;
@@ -76,22 +76,6 @@ fn epoch_range(rows: &[EpochRecord]) -> std::ops::Range<f64> {
     first..last.max(first + 1.0)
 }
 
-/// The names of a per-epoch series list (`losses` or `validation`), in first-seen order.
-fn series_names<'a>(
-    rows: &'a [EpochRecord],
-    series: impl Fn(&'a EpochRecord) -> &'a [(String, f64)],
-) -> Vec<&'a str> {
-    let mut names: Vec<&str> = Vec::new();
-    for r in rows {
-        for (n, _) in series(r) {
-            if !names.contains(&n.as_str()) {
-                names.push(n);
-            }
-        }
-    }
-    names
-}
-
 /// One named series: a line of `stroke` pixels with a dot of `radius` at every point, and
 /// its legend entry.
 fn draw_named_series<'a, DB, CT>(
@@ -145,7 +129,7 @@ fn draw_losses<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    let names = series_names(rows, |r| &r.losses);
+    let names = column_names(rows, |r| &r.losses);
     let positive = |v: f64| v.is_finite() && v > 0.0;
     let values = rows
         .iter()
@@ -196,7 +180,7 @@ fn draw_validation<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    let names = series_names(rows, |r| &r.validation);
+    let names = column_names(rows, |r| &r.validation);
     let mut chart = ChartBuilder::on(area)
         .caption("validation on the test fold", (FAMILY, 20))
         .margin(12)

@@ -41,8 +41,9 @@ impl EpochRecord {
     }
 }
 
-/// Names in order of first appearance over `rows`, taken from `pick`.
-fn column_names<'a>(
+/// Names in order of first appearance over `rows`, taken from `pick` (the loss terms or
+/// the validation metrics): the CSV's columns and the curves' series.
+pub(crate) fn column_names<'a>(
     rows: &'a [EpochRecord],
     pick: impl Fn(&'a EpochRecord) -> &'a [(String, f64)],
 ) -> Vec<&'a str> {
