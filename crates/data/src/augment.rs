@@ -4,7 +4,7 @@
 //! [`flip_horizontal`], [`flip_vertical`], [`rotate90`] (lossless pixel permutations),
 //! [`rotate_about`] (a small rotation, bilinear RGB / nearest depth), and [`crop`] (a patch,
 //! e.g. the paper's 360x360 Cornell crop around the grasps, [`crop_around_labels`]).
-//! Photometric ones touch pixels only: [`color_jitter`] (brightness, contrast, saturation,
+//! Photometric ones touch pixels only: [`colour_jitter`] (brightness, contrast, saturation,
 //! hue) and [`depth_noise`] (Gaussian noise and random dropout). [`augment`] chains them at
 //! random from an [`AugmentConfig`]; with the same seeded RNG it gives the same output.
 //!
@@ -439,7 +439,7 @@ pub fn label_centre(l: &Labelled) -> Point {
     let boxes: Vec<Point> = l
         .objects
         .iter()
-        .map(|o| o.bbox.center())
+        .map(|o| o.bbox.centre())
         .filter(Point::is_finite)
         .collect();
     if !boxes.is_empty() {
@@ -513,7 +513,7 @@ fn normal<R: Rng + ?Sized>(rng: &mut R) -> f64 {
 /// Colour jitter amounts, each drawn uniformly in a range around "no change".
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
-pub struct ColorJitter {
+pub struct ColourJitter {
     /// Brightness factor in `[1 - b, 1 + b]` (multiplies every channel).
     pub brightness: f64,
     /// Contrast factor in `[1 - c, 1 + c]` (about the image's mean grey).
@@ -524,7 +524,7 @@ pub struct ColorJitter {
     pub hue: f64,
 }
 
-impl Default for ColorJitter {
+impl Default for ColourJitter {
     fn default() -> Self {
         Self {
             brightness: 0.2,
@@ -535,9 +535,9 @@ impl Default for ColorJitter {
     }
 }
 
-/// Concrete colour changes (the drawn values of a [`ColorJitter`]).
+/// Concrete colour changes (the drawn values of a [`ColourJitter`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ColorChange {
+pub struct ColourChange {
     /// Brightness factor (1 = none).
     pub brightness: f64,
     /// Contrast factor (1 = none).
@@ -548,7 +548,7 @@ pub struct ColorChange {
     pub hue: f64,
 }
 
-impl ColorChange {
+impl ColourChange {
     /// No change.
     pub const NONE: Self = Self {
         brightness: 1.0,
@@ -558,11 +558,11 @@ impl ColorChange {
     };
 }
 
-impl ColorJitter {
+impl ColourJitter {
     /// Draws concrete changes (4 draws, in the order of the fields).
-    pub fn draw<R: Rng + ?Sized>(&self, rng: &mut R) -> ColorChange {
+    pub fn draw<R: Rng + ?Sized>(&self, rng: &mut R) -> ColourChange {
         let f = |rng: &mut R, a: f64| 1.0 + uniform(rng, -a, a);
-        ColorChange {
+        ColourChange {
             brightness: f(rng, self.brightness).max(0.0),
             contrast: f(rng, self.contrast).max(0.0),
             saturation: f(rng, self.saturation).max(0.0),
@@ -609,8 +609,8 @@ fn rotate_hue(p: [f64; 3], turns: f64) -> [f64; 3] {
 
 /// Applies concrete colour changes in place, in a fixed order: brightness, contrast,
 /// saturation, hue (values clamped to 0..=255 after each step).
-pub fn apply_color(rgb: &mut RgbImage, change: &ColorChange) {
-    if *change == ColorChange::NONE {
+pub fn apply_colour(rgb: &mut RgbImage, change: &ColourChange) {
+    if *change == ColourChange::NONE {
         return;
     }
     let clamp = |p: [f64; 3]| p.map(|v| v.clamp(0.0, 255.0));
@@ -638,9 +638,9 @@ pub fn apply_color(rgb: &mut RgbImage, change: &ColorChange) {
 }
 
 /// Draws and applies colour jitter in place.
-pub fn color_jitter<R: Rng + ?Sized>(rgb: &mut RgbImage, jitter: &ColorJitter, rng: &mut R) {
+pub fn colour_jitter<R: Rng + ?Sized>(rgb: &mut RgbImage, jitter: &ColourJitter, rng: &mut R) {
     let change = jitter.draw(rng);
-    apply_color(rgb, &change);
+    apply_colour(rgb, &change);
 }
 
 /// Depth noise in place: every reading gets Gaussian noise of `sigma` metres, and with
@@ -690,7 +690,8 @@ pub struct AugmentConfig {
     /// Largest small rotation, degrees (uniform in `[-m, m]`), about the patch centre.
     pub max_rotation_deg: f64,
     /// Colour jitter ranges.
-    pub color: ColorJitter,
+    #[serde(alias = "color")]
+    pub colour: ColourJitter,
     /// Depth Gaussian noise, metres (standard deviation).
     pub depth_noise_m: f64,
     /// Probability that a depth reading is dropped (set to 0).
@@ -708,7 +709,7 @@ impl Default for AugmentConfig {
             flip_vertical: 0.5,
             rotate90: true,
             max_rotation_deg: 15.0,
-            color: ColorJitter::default(),
+            colour: ColourJitter::default(),
             depth_noise_m: 0.005,
             depth_dropout: 0.005,
             labels: LabelRules::default(),
@@ -726,7 +727,7 @@ impl AugmentConfig {
             flip_vertical: 0.0,
             rotate90: false,
             max_rotation_deg: 0.0,
-            color: ColorJitter {
+            colour: ColourJitter {
                 brightness: 0.0,
                 contrast: 0.0,
                 saturation: 0.0,
@@ -745,10 +746,10 @@ impl AugmentConfig {
         let non_neg = [
             ("crop_jitter", self.crop_jitter),
             ("max_rotation_deg", self.max_rotation_deg),
-            ("color.brightness", self.color.brightness),
-            ("color.contrast", self.color.contrast),
-            ("color.saturation", self.color.saturation),
-            ("color.hue", self.color.hue),
+            ("colour.brightness", self.colour.brightness),
+            ("colour.contrast", self.colour.contrast),
+            ("colour.saturation", self.colour.saturation),
+            ("colour.hue", self.colour.hue),
             ("depth_noise_m", self.depth_noise_m),
         ];
         for (name, v) in non_neg {
@@ -769,10 +770,10 @@ impl AugmentConfig {
                 return Err(format!("augment.{name} must be in [0, 1], got {v}"));
             }
         }
-        if self.color.hue > 0.5 {
+        if self.colour.hue > 0.5 {
             return Err(format!(
-                "augment.color.hue must be <= 0.5 turn, got {}",
-                self.color.hue
+                "augment.colour.hue must be <= 0.5 turn, got {}",
+                self.colour.hue
             ));
         }
         if let Some([w, h]) = self.crop
@@ -803,7 +804,7 @@ pub fn augment<R: Rng + ?Sized>(
     let hflip = rng.random::<f64>() < cfg.flip_horizontal;
     let vflip = rng.random::<f64>() < cfg.flip_vertical;
     let turns = rng.random_range(0..4u32);
-    let color = cfg.color.draw(rng);
+    let colour = cfg.colour.draw(rng);
 
     let window = cfg.crop.map(|[w, h]| {
         let mut c = label_centre(l);
@@ -834,7 +835,7 @@ pub fn augment<R: Rng + ?Sized>(
     if cfg.rotate90 && turns != 0 {
         out = rotate90(&out, turns);
     }
-    apply_color(&mut out.rgb, &color);
+    apply_colour(&mut out.rgb, &colour);
     if let Some(d) = &mut out.depth {
         depth_noise(d, cfg.depth_noise_m, cfg.depth_dropout, rng);
     }
@@ -1078,15 +1079,15 @@ mod tests {
     fn colour_jitter_keeps_size_and_none_is_identity() {
         let l = scene(8, 8, &[]);
         let mut img = l.rgb.clone();
-        apply_color(&mut img, &ColorChange::NONE);
+        apply_colour(&mut img, &ColourChange::NONE);
         assert_eq!(img, l.rgb);
         let mut grey = RgbImage::from_pixel(4, 4, Rgb([100, 100, 100]));
-        apply_color(
+        apply_colour(
             &mut grey,
-            &ColorChange {
+            &ColourChange {
                 hue: 0.3,
                 saturation: 2.0,
-                ..ColorChange::NONE
+                ..ColourChange::NONE
             },
         );
         assert!(
@@ -1094,11 +1095,11 @@ mod tests {
             "grey has no hue or saturation"
         );
         let mut red = RgbImage::from_pixel(1, 1, Rgb([255, 0, 0]));
-        apply_color(
+        apply_colour(
             &mut red,
-            &ColorChange {
+            &ColourChange {
                 hue: 1.0 / 3.0,
-                ..ColorChange::NONE
+                ..ColourChange::NONE
             },
         );
         assert_eq!(
@@ -1107,11 +1108,11 @@ mod tests {
             "a third of a turn takes red to green"
         );
         let mut bright = RgbImage::from_pixel(1, 1, Rgb([100, 50, 200]));
-        apply_color(
+        apply_colour(
             &mut bright,
-            &ColorChange {
+            &ColourChange {
                 brightness: 2.0,
-                ..ColorChange::NONE
+                ..ColourChange::NONE
             },
         );
         assert_eq!(bright.get_pixel(0, 0).0, [200, 100, 255]);
@@ -1177,9 +1178,9 @@ mod tests {
         };
         assert!(bad.validate().is_err());
         let parsed: AugmentConfig =
-            serde_json::from_str(r#"{"crop": [360, 360], "color": {"hue": 0.1}}"#).unwrap();
+            serde_json::from_str(r#"{"crop": [360, 360], "colour": {"hue": 0.1}}"#).unwrap();
         assert_eq!(parsed.crop, Some([360, 360]));
-        assert_eq!(parsed.color.brightness, 0.2);
+        assert_eq!(parsed.colour.brightness, 0.2);
         assert!(serde_json::from_str::<AugmentConfig>(r#"{"flip": 1}"#).is_err());
     }
 

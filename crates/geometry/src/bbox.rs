@@ -32,7 +32,7 @@ impl BBox {
     }
 
     /// A box from its centre and size, pixels.
-    pub fn from_center(cx: f64, cy: f64, w: f64, h: f64) -> Self {
+    pub fn from_centre(cx: f64, cy: f64, w: f64, h: f64) -> Self {
         Self::new(cx - w / 2.0, cy - h / 2.0, cx + w / 2.0, cy + h / 2.0)
     }
 
@@ -75,7 +75,7 @@ impl BBox {
     }
 
     /// Centre `(x, y)`, pixels.
-    pub fn center(&self) -> Point {
+    pub fn centre(&self) -> Point {
         Point::new((self.xmin + self.xmax) / 2.0, (self.ymin + self.ymax) / 2.0)
     }
 

@@ -333,7 +333,7 @@ mod tests {
 
         #[test]
         fn rect_box_iou_matches_rect_iou_of_the_box(a in rect(), b in rect()) {
-            let bx = BBox::from_center(b.cx, b.cy, b.width, b.height);
+            let bx = BBox::from_centre(b.cx, b.cy, b.width, b.height);
             let as_rect = GraspRect::new(b.cx, b.cy, b.width, b.height, 0.0);
             prop_assert!((rect_bbox_iou(&a, &bx) - rect_iou(&a, &as_rect)).abs() < 1e-9);
         }

@@ -194,7 +194,7 @@ pub fn decode(
             let w = p[0] * exp_clamped(buf[2]);
             let h = p[1] * exp_clamped(buf[3]);
             dets[b].objects.push(ObjectDet {
-                bbox: BBox::from_center(cx, cy, w, h),
+                bbox: BBox::from_centre(cx, cy, w, h),
                 objectness,
                 class_probs,
                 fc: buf[fc_start..cc_start]

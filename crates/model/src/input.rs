@@ -100,7 +100,7 @@ impl InputTransform {
             (width as f64 / 2.0, height as f64 / 2.0)
         } else {
             let b = BBox::enclosing(&pts);
-            let c = b.center();
+            let c = b.centre();
             (c.x, c.y)
         };
         let place = |c: f64, extent: u32| {

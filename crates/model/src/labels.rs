@@ -95,7 +95,7 @@ impl Labels {
                     )));
                 }
                 let bbox = transform.bbox_to_net(&o.bbox);
-                let c = bbox.center();
+                let c = bbox.centre();
                 if !bbox.is_finite() || !inside(c.x, c.y) {
                     continue;
                 }

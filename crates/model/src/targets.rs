@@ -353,7 +353,7 @@ pub fn build_targets(
                         format!("class index outside the model's {n_classes} classes"),
                     ));
                 }
-                let c = o.bbox.center();
+                let c = o.bbox.centre();
                 let (w, h) = (o.bbox.width(), o.bbox.height());
                 if !inside(c.x, c.y) {
                     dropped += 1;

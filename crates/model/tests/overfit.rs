@@ -58,7 +58,7 @@ fn synthetic(
         fill(&mut rgb, &mut depth, &bbox, COLOURS[class], z);
         let index = i as u32 + 1;
         let (w, h) = (bbox.width(), bbox.height());
-        let c = bbox.center();
+        let c = bbox.centre();
         // opening across the short side, jaw a third of the long side
         let rect = if w >= h {
             GraspRect::new(c.x, c.y, h * 1.2, w / 3.0, FRAC_PI_2)

@@ -111,7 +111,7 @@ fn vmrd_photos_of_any_size_are_letterboxed_and_mapped_back() {
         // every anchor decodes (min_score 0), its centre inside the network input
         assert_eq!(img.objects.len(), 3 * (4 * 4 + 8 * 8 + 16 * 16));
         for o in &img.objects {
-            let c = o.bbox.center();
+            let c = o.bbox.centre();
             assert!(
                 c.x >= lo.x && c.x <= hi.x && c.y >= lo.y && c.y <= hi.y,
                 "{c:?}"

@@ -48,7 +48,7 @@ fn random_labels(
                 vec![(class + 1) % 4]
             };
             ObjectLabel {
-                bbox: BBox::from_center(cx, cy, w, h),
+                bbox: BBox::from_centre(cx, cy, w, h),
                 class,
                 parent_classes: parents,
                 child_classes: vec![(class + 2) % 4, (class + 3) % 4],
@@ -156,13 +156,13 @@ fn assignment_follows_the_rules() {
     let l = Labels {
         objects: vec![
             ObjectLabel {
-                bbox: BBox::from_center(50.0, 50.0, 80.0, 80.0),
+                bbox: BBox::from_centre(50.0, 50.0, 80.0, 80.0),
                 class: 0,
                 parent_classes: vec![],
                 child_classes: vec![],
             },
             ObjectLabel {
-                bbox: BBox::from_center(20.0, 70.0, 10.0, 10.0),
+                bbox: BBox::from_centre(20.0, 70.0, 10.0, 10.0),
                 class: 1,
                 parent_classes: vec![],
                 child_classes: vec![],
@@ -209,7 +209,7 @@ fn collisions_fall_back_to_the_next_anchor_then_drop() {
     let cfg = vmrd_cfg(64);
     let dev = Device::flex();
     let obj = ObjectLabel {
-        bbox: BBox::from_center(10.0, 10.0, 30.0, 30.0),
+        bbox: BBox::from_centre(10.0, 10.0, 30.0, 30.0),
         class: 0,
         parent_classes: vec![],
         child_classes: vec![],
@@ -380,7 +380,7 @@ fn mismatched_outputs_and_labels_are_errors() {
     assert!(e.contains("targets expect"), "{e}");
     let bad = Labels {
         objects: vec![ObjectLabel {
-            bbox: BBox::from_center(10.0, 10.0, 5.0, 5.0),
+            bbox: BBox::from_centre(10.0, 10.0, 5.0, 5.0),
             class: 9,
             parent_classes: vec![],
             child_classes: vec![],

@@ -73,7 +73,7 @@ fn frame(seed: u64, spread: Spread) -> (Vec<ObjectDet>, Vec<GraspDet>) {
                 cc[centres[(i + 1) % centres.len()].4] = 0.9;
             }
             ObjectDet {
-                bbox: BBox::from_center(x + j(&mut rng), y + j(&mut rng), w, h),
+                bbox: BBox::from_centre(x + j(&mut rng), y + j(&mut rng), w, h),
                 objectness: rng.random_range(0.05..1.0),
                 class_probs: probs(&mut rng, c, class),
                 fc: (0..=c).map(|_| rng.random_range(0.0..0.3)).collect(),

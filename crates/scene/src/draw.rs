@@ -5,8 +5,8 @@
 //!   predictions);
 //! - a grasp rectangle as the field draws it: the two **opening** edges (`p0 -> p1` and
 //!   `p2 -> p3`, the direction in which the gripper opens, length = opening width) in
-//!   **red** ([`OPENING_COLOR`]), the two **jaw** edges (`p1 -> p2`, `p3 -> p0`, where the
-//!   gripper plates sit, length = jaw size) in **blue** ([`JAW_COLOR`]). Each object's
+//!   **red** ([`OPENING_COLOUR`]), the two **jaw** edges (`p1 -> p2`, `p3 -> p0`, where the
+//!   gripper plates sit, length = jaw size) in **blue** ([`JAW_COLOUR`]). Each object's
 //!   paired grasp is drawn at full strength, the other grasps faint; in GD-only scenes
 //!   (no objects) the best grasp, the one Cornell scores, is drawn at full strength;
 //! - relations as gold arrows from the object on top (child) to the one under it
@@ -28,11 +28,11 @@ use std::path::{Path, PathBuf};
 use thiserror::Error;
 
 /// Colour of a grasp's opening edges (`p0 -> p1`, `p2 -> p3`).
-pub const OPENING_COLOR: Rgb<u8> = Rgb([255, 0, 0]);
+pub const OPENING_COLOUR: Rgb<u8> = Rgb([255, 0, 0]);
 /// Colour of a grasp's jaw edges (`p1 -> p2`, `p3 -> p0`).
-pub const JAW_COLOR: Rgb<u8> = Rgb([0, 0, 255]);
+pub const JAW_COLOUR: Rgb<u8> = Rgb([0, 0, 255]);
 /// Colour of relation arrows (child -> parent).
-pub const ARROW_COLOR: Rgb<u8> = Rgb([255, 200, 0]);
+pub const ARROW_COLOUR: Rgb<u8> = Rgb([255, 200, 0]);
 
 /// Box colours, chosen per class; none is pure red or blue so grasps stay readable.
 const PALETTE: [Rgb<u8>; 10] = [
@@ -270,10 +270,10 @@ impl<'a> Painter<'a> {
     /// A grasp rectangle: opening edges red, jaw edges blue.
     fn grasp(&mut self, k: &[Point; 4], width: f64, alpha: f32) {
         // Jaws first so the opening edges, the ones that matter most, stay on top.
-        self.segment(k[1], k[2], width, JAW_COLOR, alpha);
-        self.segment(k[3], k[0], width, JAW_COLOR, alpha);
-        self.segment(k[0], k[1], width, OPENING_COLOR, alpha);
-        self.segment(k[2], k[3], width, OPENING_COLOR, alpha);
+        self.segment(k[1], k[2], width, JAW_COLOUR, alpha);
+        self.segment(k[3], k[0], width, JAW_COLOUR, alpha);
+        self.segment(k[0], k[1], width, OPENING_COLOUR, alpha);
+        self.segment(k[2], k[3], width, OPENING_COLOUR, alpha);
     }
 
     /// An arrow from `from` to `to`, head at `to`.
@@ -286,20 +286,20 @@ impl<'a> Painter<'a> {
         let head = (4.0 * self.line + 6.0).min(len);
         let base = Point::new(to.x - ux * head, to.y - uy * head);
         let half = head * 0.5;
-        self.segment(from, base, self.line, ARROW_COLOR, 1.0);
+        self.segment(from, base, self.line, ARROW_COLOUR, 1.0);
         self.fill_triangle(
             [
                 to,
                 Point::new(base.x - uy * half, base.y + ux * half),
                 Point::new(base.x + uy * half, base.y - ux * half),
             ],
-            ARROW_COLOR,
+            ARROW_COLOUR,
         );
     }
 }
 
 /// The box colour of a class (stable: a hash of its lower-cased name).
-pub fn class_color(class: &str) -> Rgb<u8> {
+pub fn class_colour(class: &str) -> Rgb<u8> {
     // FNV-1a.
     let mut h: u32 = 0x811c_9dc5;
     for b in class.trim().to_lowercase().bytes() {
@@ -323,7 +323,7 @@ pub fn draw_scene(img: &mut RgbImage, scene: &Scene, plan: Option<&PickPlan>, st
         p.grasp(&best.corners, p.line, 1.0);
     }
     for o in &scene.objects {
-        p.bbox(&o.bbox, class_color(&o.class));
+        p.bbox(&o.bbox, class_colour(&o.class));
     }
     for o in &scene.objects {
         if let Some(g) = &o.grasp {
@@ -332,7 +332,7 @@ pub fn draw_scene(img: &mut RgbImage, scene: &Scene, plan: Option<&PickPlan>, st
     }
     for r in &scene.relations {
         if let (Some(c), Some(par)) = (scene.objects.get(r.child), scene.objects.get(r.parent)) {
-            p.arrow(c.bbox.center(), par.bbox.center());
+            p.arrow(c.bbox.centre(), par.bbox.centre());
         }
     }
     for (i, o) in scene.objects.iter().enumerate() {
@@ -341,7 +341,7 @@ pub fn draw_scene(img: &mut RgbImage, scene: &Scene, plan: Option<&PickPlan>, st
         p.label(
             o.bbox.xmin,
             o.bbox.ymin,
-            class_color(&o.class),
+            class_colour(&o.class),
             &text,
             step.map(|n| n + 1),
         );
@@ -364,7 +364,7 @@ pub fn draw_sample(img: &mut RgbImage, sample: &Sample, classes: &[String], styl
             .unwrap_or_else(|| format!("class {c}"))
     };
     for o in &sample.objects {
-        p.bbox(&o.bbox, class_color(&name(o.class)));
+        p.bbox(&o.bbox, class_colour(&name(o.class)));
     }
     for g in sample.grasps.iter().filter(|g| g.positive) {
         p.grasp(&g.corners, p.line, 1.0);
@@ -379,7 +379,7 @@ pub fn draw_sample(img: &mut RgbImage, sample: &Sample, classes: &[String], styl
     edges.dedup();
     for (child, parent) in edges {
         if let (Some(c), Some(par)) = (sample.object(child), sample.object(parent)) {
-            p.arrow(c.bbox.center(), par.bbox.center());
+            p.arrow(c.bbox.centre(), par.bbox.centre());
         }
     }
     for o in &sample.objects {
@@ -387,7 +387,7 @@ pub fn draw_sample(img: &mut RgbImage, sample: &Sample, classes: &[String], styl
         p.label(
             o.bbox.xmin,
             o.bbox.ymin,
-            class_color(&class),
+            class_colour(&class),
             &format!("{}: {class}", o.index),
             None,
         );
@@ -517,14 +517,14 @@ mod tests {
         let mut img = RgbImage::from_pixel(200, 200, GREY);
         draw_scene(&mut img, &one_object(0.0), None, &style());
         // Corners (60, 85) (140, 85) (140, 115) (60, 115): opening edges horizontal.
-        assert_eq!(*img.get_pixel(100, 85), OPENING_COLOR);
-        assert_eq!(*img.get_pixel(100, 115), OPENING_COLOR);
-        assert_eq!(*img.get_pixel(140, 100), JAW_COLOR);
-        assert_eq!(*img.get_pixel(60, 100), JAW_COLOR);
+        assert_eq!(*img.get_pixel(100, 85), OPENING_COLOUR);
+        assert_eq!(*img.get_pixel(100, 115), OPENING_COLOUR);
+        assert_eq!(*img.get_pixel(140, 100), JAW_COLOUR);
+        assert_eq!(*img.get_pixel(60, 100), JAW_COLOUR);
         // Inside the rectangle, and the box edge, keep their colours.
         assert_eq!(*img.get_pixel(100, 100), GREY);
-        assert_eq!(*img.get_pixel(20, 120), class_color("cup"));
-        assert_eq!(*img.get_pixel(100, 180), class_color("cup"));
+        assert_eq!(*img.get_pixel(20, 120), class_colour("cup"));
+        assert_eq!(*img.get_pixel(100, 180), class_colour("cup"));
     }
 
     #[test]
@@ -537,10 +537,10 @@ mod tests {
             None,
             &style(),
         );
-        assert_eq!(*img.get_pixel(85, 100), OPENING_COLOR);
-        assert_eq!(*img.get_pixel(115, 100), OPENING_COLOR);
-        assert_eq!(*img.get_pixel(100, 60), JAW_COLOR);
-        assert_eq!(*img.get_pixel(100, 140), JAW_COLOR);
+        assert_eq!(*img.get_pixel(85, 100), OPENING_COLOUR);
+        assert_eq!(*img.get_pixel(115, 100), OPENING_COLOUR);
+        assert_eq!(*img.get_pixel(100, 60), JAW_COLOUR);
+        assert_eq!(*img.get_pixel(100, 140), JAW_COLOUR);
     }
 
     #[test]
@@ -555,7 +555,7 @@ mod tests {
         let mut img = RgbImage::from_pixel(200, 200, GREY);
         draw_scene(&mut img, &s, None, &style());
         // GD-only: the best grasp at full strength ...
-        assert_eq!(*img.get_pixel(150, 40), OPENING_COLOR);
+        assert_eq!(*img.get_pixel(150, 40), OPENING_COLOUR);
         // ... the other one blended: reddish but not red.
         let p = *img.get_pixel(50, 140);
         assert!(p[0] > 150 && p[0] < 255 && p[1] < 128, "{p:?}");
@@ -583,9 +583,9 @@ mod tests {
         let mut img = RgbImage::from_pixel(200, 200, GREY);
         draw_scene(&mut img, &s, Some(&plan), &style());
         // The arrow runs from the apple's centre (155, 155) to the cup's (100, 100).
-        assert_eq!(*img.get_pixel(130, 130), ARROW_COLOR);
+        assert_eq!(*img.get_pixel(130, 130), ARROW_COLOUR);
         // The head (filled) just before the tip.
-        assert_eq!(*img.get_pixel(103, 103), ARROW_COLOR);
+        assert_eq!(*img.get_pixel(103, 103), ARROW_COLOUR);
         // Badges: a white disc with dark digits at the left end of each label; the cup's
         // label is 14.4 px high above its box, so the disc is centred at (27.2, 12.8).
         let count = |img: &RgbImage, pred: &dyn Fn(Rgb<u8>) -> bool| {
@@ -608,7 +608,7 @@ mod tests {
         let mut img = RgbImage::from_pixel(200, 200, GREY);
         draw_scene(&mut img, &one_object(0.0), None, &style());
         // The label sits above the box (y in 5..20) on the class colour, with dark text.
-        let bg = class_color("cup");
+        let bg = class_colour("cup");
         let row: Vec<Rgb<u8>> = (20..80).map(|x| *img.get_pixel(x, 12)).collect();
         assert!(row.contains(&bg));
         assert!(row.iter().any(|p| p != &bg && p != &GREY), "no text pixels");
@@ -657,11 +657,11 @@ mod tests {
         let mut img = RgbImage::from_pixel(200, 200, GREY);
         let classes = vec!["box".to_string(), "apple".to_string()];
         draw_sample(&mut img, &sample, &classes, &style());
-        assert_eq!(*img.get_pixel(100, 85), OPENING_COLOR);
-        assert_eq!(*img.get_pixel(60, 100), JAW_COLOR);
-        assert_eq!(*img.get_pixel(20, 120), class_color("box"));
+        assert_eq!(*img.get_pixel(100, 85), OPENING_COLOUR);
+        assert_eq!(*img.get_pixel(60, 100), JAW_COLOUR);
+        assert_eq!(*img.get_pixel(20, 120), class_colour("box"));
         // Arrow from (174.5, 174.5) to (100, 100).
-        assert_eq!(*img.get_pixel(150, 150), ARROW_COLOR);
+        assert_eq!(*img.get_pixel(150, 150), ARROW_COLOUR);
     }
 
     #[test]
@@ -717,7 +717,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("sub/out.png");
         let mut img = RgbImage::from_pixel(40, 30, GREY);
-        img.put_pixel(3, 4, OPENING_COLOR);
+        img.put_pixel(3, 4, OPENING_COLOUR);
         save_png(&path, &img).unwrap();
         let back = load_image(&path).unwrap();
         assert_eq!(back, img);

@@ -179,7 +179,7 @@ impl Camera {
     }
 
     /// The camera centre in the world, metres.
-    pub fn center(&self) -> Vec3 {
+    pub fn centre(&self) -> Vec3 {
         self.pose.translation
     }
 
@@ -268,7 +268,7 @@ mod tests {
             let m = cam.pixel_to_world_dir();
             for (px, py) in [(0.0, 0.0), (639.0, 479.0), (100.5, 300.25)] {
                 let d = m * Vec3::new(px, py, 1.0);
-                let p = cam.center() + d * 0.5;
+                let p = cam.centre() + d * 0.5;
                 let (x, y, z) = cam.project(p).unwrap();
                 assert!((x - px).abs() < 1e-2 && (y - py).abs() < 1e-2);
                 assert!((z - 0.5).abs() < 1e-4, "t along the ray is the z-depth");
@@ -276,7 +276,7 @@ mod tests {
             let axis = cam.rotation_matrix().z_axis;
             let tilt = (-axis.z).acos().to_degrees();
             assert!(tilt <= cfg.max_tilt_deg + 1e-3);
-            let h = cam.center().z;
+            let h = cam.centre().z;
             assert!(h >= cfg.height_range[0] - 1e-4 && h <= cfg.height_range[1] + 1e-4);
         }
     }

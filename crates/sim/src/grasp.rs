@@ -183,7 +183,7 @@ pub struct Grasp3d {
     /// The object grasped (scene object index).
     pub object: usize,
     /// Centre between the finger pads at fingertip height, metres.
-    pub center: [f32; 3],
+    pub centre: [f32; 3],
     /// Closing direction in the table plane (yaw about world z), radians.
     pub angle: f32,
     /// Opening between the finger pads, metres.
@@ -207,7 +207,7 @@ impl Grasp3d {
     pub fn image_corners(&self, cam: &Camera, jaw: f32) -> Option<[Point; 4]> {
         let d = self.closing_dir() * (self.opening * 0.5);
         let j = Vec3::new(-self.angle.sin(), self.angle.cos(), 0.0) * (jaw * 0.5);
-        let c = Vec3::new(self.center[0], self.center[1], self.surface_height);
+        let c = Vec3::new(self.centre[0], self.centre[1], self.surface_height);
         let world = [c - d - j, c + d - j, c + d + j, c - d + j];
         let mut out = [Point::default(); 4];
         for (o, w) in out.iter_mut().zip(world) {
@@ -269,7 +269,7 @@ fn evaluate_at(
     let j = Vec3::new(-angle.sin(), angle.cos(), 0.0);
     let mut out = Grasp3d {
         object,
-        center: [surface.x, surface.y, tip],
+        centre: [surface.x, surface.y, tip],
         angle,
         opening: g.max_opening,
         width: 0.0,
@@ -325,7 +325,7 @@ fn evaluate_at(
     let width = u2 - u1;
     out.width = width;
     let mid = base + d * ((u1 + u2) * 0.5);
-    out.center = [mid.x, mid.y, tip];
+    out.centre = [mid.x, mid.y, tip];
     out.opening = (width + 2.0 * g.clearance).min(g.max_opening);
     if width > g.max_opening - 2.0 * g.clearance || width < 0.002 {
         out.opening = g.max_opening;
@@ -373,8 +373,8 @@ fn span_containing_zero(spans: &mut [(f32, f32, usize)]) -> Option<(f32, f32, us
 fn gripper_boxes(g3: &Grasp3d, g: &GripperConfig, top: f32) -> [(Pose3, Vec3); 4] {
     let d = g3.closing_dir();
     let rot = Quat::from_rotation_z(g3.angle);
-    let tip = g3.center[2];
-    let c = Vec3::new(g3.center[0], g3.center[1], 0.0);
+    let tip = g3.centre[2];
+    let c = Vec3::new(g3.centre[0], g3.centre[1], 0.0);
     let top = top.max(tip + g.finger_length + 0.01);
     let span = |lo: f32, hi: f32| ((lo + hi) * 0.5, (hi - lo) * 0.5);
     let (zf, hf) = span(tip, top);
@@ -395,7 +395,7 @@ fn gripper_boxes(g3: &Grasp3d, g: &GripperConfig, top: f32) -> [(Pose3, Vec3); 4
 
 /// Checks 3 and 4 of the module doc with parry intersection tests.
 fn collisions(scene: &PlacedScene, g3: &Grasp3d, g: &GripperConfig) -> Verdict {
-    if g3.center[2] < g.table_clearance * 0.999 {
+    if g3.centre[2] < g.table_clearance * 0.999 {
         return Verdict::FingerCollision;
     }
     let boxes = gripper_boxes(g3, g, scene.top() + 0.01);
@@ -436,7 +436,7 @@ fn collisions(scene: &PlacedScene, g3: &Grasp3d, g: &GripperConfig) -> Verdict {
 /// (parry intersection tests against every part, no pre-filter). Returns what fails.
 pub fn verify(scene: &PlacedScene, g3: &Grasp3d, g: &GripperConfig) -> Verdict {
     let d = g3.closing_dir();
-    let c = Vec3::from_array(g3.center);
+    let c = Vec3::from_array(g3.centre);
     if !(g3.opening <= g.max_opening + 1e-6 && g3.opening >= g3.width && g3.width > 0.0) {
         return Verdict::BadWidth;
     }
@@ -500,10 +500,10 @@ pub fn sample_grasps(
         }
     }
     let pix = camera.pixel_to_world_dir();
-    let center = camera.center();
+    let centre = camera.centre();
     let world_of = |i: u32| {
         let (x, y) = ((i as usize % w) as f32, (i as usize / w) as f32);
-        center + pix * Vec3::new(x, y, 1.0) * frame.depth[i as usize]
+        centre + pix * Vec3::new(x, y, 1.0) * frame.depth[i as usize]
     };
     let min_angle = cfg.min_angle_deg.to_radians();
     let mut out = Vec::new();
@@ -556,7 +556,7 @@ pub fn sample_grasps(
             match g3.verdict {
                 Verdict::Ok => {
                     let dup = kept.iter().any(|k| {
-                        let dc = Vec3::from_array(k.center) - Vec3::from_array(g3.center);
+                        let dc = Vec3::from_array(k.centre) - Vec3::from_array(g3.centre);
                         let da = crate::grasp::angle_mod_pi(k.angle - g3.angle);
                         dc.truncate().length() < cfg.min_separation && da < min_angle
                     });
@@ -669,7 +669,7 @@ mod tests {
         };
         assert_eq!(verify(&scene, &tight, &g), Verdict::BadWidth);
         let moved = Grasp3d {
-            center: [r.center[0] - r.opening * 0.5, r.center[1], r.center[2]],
+            centre: [r.centre[0] - r.opening * 0.5, r.centre[1], r.centre[2]],
             ..r.clone()
         };
         assert_ne!(verify(&scene, &moved, &g), Verdict::Ok);

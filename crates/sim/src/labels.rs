@@ -128,7 +128,7 @@ pub struct Relation {
 pub fn relations(scene: &PlacedScene, cfg: &LabelConfig) -> Vec<Relation> {
     let n = scene.models.len();
     let cos_max = cfg.max_support_angle_deg.to_radians().cos();
-    let centers: Vec<_> = (0..n).map(|o| scene.object_center(o)).collect();
+    let centres: Vec<_> = (0..n).map(|o| scene.object_centre(o)).collect();
     let mut out = Vec::new();
     for a in 0..n {
         for b in (a + 1)..n {
@@ -144,12 +144,12 @@ pub fn relations(scene: &PlacedScene, cfg: &LabelConfig) -> Vec<Relation> {
                 continue;
             }
             // Which of the two is higher decides the direction we test.
-            let (lower, upper) = if centers[a].z < centers[b].z {
+            let (lower, upper) = if centres[a].z < centres[b].z {
                 (a, b)
             } else {
                 (b, a)
             };
-            if centers[lower].z == centers[upper].z {
+            if centres[lower].z == centres[upper].z {
                 continue;
             }
             let mut supports = false;

@@ -407,17 +407,17 @@ fn box_(b: &mut Builder, rng: &mut ChaCha8Rng) -> (f32, f32) {
         Material::matte(kraft, k)
             .mottled(0.08)
             .with(Pattern::Noise {
-                color: [0.5, 0.36, 0.22],
+                colour: [0.5, 0.36, 0.22],
                 frequency: 60.0,
                 amount: 0.3,
             })
     } else {
         let c0 = pick(rng, &BRIGHT);
-        let colors = vec![pick(rng, &BRIGHT), WHITE, pick(rng, &BRIGHT)];
+        let colours = vec![pick(rng, &BRIGHT), WHITE, pick(rng, &BRIGHT)];
         Material::matte(c0, k)
             .glossy(0.2, 20.0)
             .with(Pattern::Print {
-                colors,
+                colours,
                 block: range(rng, 0.015, 0.04),
                 ink: [0.05, 0.05, 0.05],
             })
@@ -443,7 +443,7 @@ fn banana(b: &mut Builder, rng: &mut ChaCha8Rng) -> (f32, f32) {
             .glossy(0.15, 12.0)
             .mottled(0.06)
             .with(Pattern::Speckles {
-                color: [0.35, 0.22, 0.08],
+                colour: [0.35, 0.22, 0.08],
                 frequency: range(rng, 150.0, 300.0),
                 density: range(rng, 0.03, 0.2),
             }),
@@ -510,7 +510,7 @@ fn screwdriver(b: &mut Builder, rng: &mut ChaCha8Rng) -> (f32, f32) {
         Material::matte(grip_col, k)
             .glossy(0.3, 20.0)
             .with(Pattern::Stripes {
-                color: pick(rng, &DARK),
+                colour: pick(rng, &DARK),
                 axis: 1,
                 period: range(rng, 0.01, 0.025),
                 duty: 0.3,
@@ -559,7 +559,7 @@ fn toothpaste(b: &mut Builder, rng: &mut ChaCha8Rng) -> (f32, f32) {
         Material::matte(WHITE, k)
             .glossy(0.35, 25.0)
             .with(Pattern::Band {
-                color: brand,
+                colour: brand,
                 axis: 0,
                 from: -l * 0.2,
                 to: l * 0.25,
@@ -605,7 +605,7 @@ fn apple(b: &mut Builder, rng: &mut ChaCha8Rng) -> (f32, f32) {
         Material::matte(skin, k)
             .glossy(0.45, 30.0)
             .with(Pattern::Noise {
-                color: if red {
+                colour: if red {
                     [0.9, 0.65, 0.2]
                 } else {
                     [0.7, 0.6, 0.15]
@@ -708,7 +708,7 @@ fn bottle(b: &mut Builder, rng: &mut ChaCha8Rng) -> (f32, f32) {
             .mottled(0.02)
             .dropout(0.12)
             .with(Pattern::Band {
-                color: label_col,
+                colour: label_col,
                 axis: 1,
                 from: -body_l * 0.2,
                 to: body_l * 0.2,
@@ -797,7 +797,7 @@ fn mouse(b: &mut Builder, rng: &mut ChaCha8Rng) -> (f32, f32) {
         Material::matte(col, k)
             .glossy(0.35, 25.0)
             .with(Pattern::Band {
-                color: mix(col, [0.0; 3], 0.6),
+                colour: mix(col, [0.0; 3], 0.6),
                 axis: 1,
                 from: -0.0008,
                 to: 0.0008,
@@ -827,7 +827,7 @@ fn umbrella(b: &mut Builder, rng: &mut ChaCha8Rng) -> (f32, f32) {
         Material::matte(col, k)
             .mottled(0.08)
             .with(Pattern::Stripes {
-                color: mix(col, [0.0; 3], 0.4),
+                colour: mix(col, [0.0; 3], 0.4),
                 axis: 1,
                 period: range(rng, 0.02, 0.04),
                 duty: 0.15,
@@ -862,7 +862,7 @@ fn remote(b: &mut Builder, rng: &mut ChaCha8Rng) -> (f32, f32) {
         Material::matte(col, k)
             .glossy(0.3, 25.0)
             .with(Pattern::Grid {
-                color: pick(rng, &[[0.55, 0.55, 0.58], BRIGHT[0], WHITE]),
+                colour: pick(rng, &[[0.55, 0.55, 0.58], BRIGHT[0], WHITE]),
                 axis: 2,
                 period: range(rng, 0.011, 0.016),
                 radius: 0.3,
@@ -886,7 +886,7 @@ fn can(b: &mut Builder, rng: &mut ChaCha8Rng) -> (f32, f32) {
             .mottled(0.02)
             .dropout(0.05)
             .with(Pattern::Band {
-                color: pick(rng, &[WHITE, BRIGHT[3], [0.75, 0.76, 0.8]]),
+                colour: pick(rng, &[WHITE, BRIGHT[3], [0.75, 0.76, 0.8]]),
                 axis: 1,
                 from: -h * 0.12,
                 to: h * 0.08,
@@ -942,7 +942,7 @@ fn knife(b: &mut Builder, rng: &mut ChaCha8Rng) -> (f32, f32) {
     let k = b.key();
     let handle_col = pick(rng, &[DARK[0], [0.45, 0.28, 0.15], BRIGHT[0], BRIGHT[3]]);
     let handle = b.material(Material::matte(handle_col, k).with(Pattern::Wood {
-        color: mix(handle_col, [0.0; 3], 0.4),
+        colour: mix(handle_col, [0.0; 3], 0.4),
         frequency: 400.0,
     }));
     let t = 0.001;
@@ -1019,7 +1019,7 @@ fn cup(b: &mut Builder, rng: &mut ChaCha8Rng) -> (f32, f32) {
         Material::matte(col, k)
             .glossy(0.6, 40.0)
             .with(Pattern::Stripes {
-                color: pick(rng, &BRIGHT),
+                colour: pick(rng, &BRIGHT),
                 axis: 2,
                 period: range(rng, 0.012, 0.03),
                 duty: 0.35,
@@ -1093,7 +1093,7 @@ fn shuttlecock(b: &mut Builder, rng: &mut ChaCha8Rng) -> (f32, f32) {
     let k = b.key();
     let feathers = b.material(
         Material::matte([0.95, 0.95, 0.92], k).with(Pattern::Stripes {
-            color: [0.8, 0.8, 0.78],
+            colour: [0.8, 0.8, 0.78],
             axis: 1,
             period: 0.006,
             duty: 0.2,
@@ -1102,7 +1102,7 @@ fn shuttlecock(b: &mut Builder, rng: &mut ChaCha8Rng) -> (f32, f32) {
     let k = b.key();
     let cork_m = b.material(
         Material::matte(pick(rng, &[[0.85, 0.75, 0.55], WHITE]), k).with(Pattern::Band {
-            color: pick(rng, &[BRIGHT[0], BRIGHT[1], BRIGHT[2]]),
+            colour: pick(rng, &[BRIGHT[0], BRIGHT[1], BRIGHT[2]]),
             axis: 0,
             from: 0.003,
             to: 0.006,
@@ -1132,7 +1132,7 @@ fn wallet(b: &mut Builder, rng: &mut ChaCha8Rng) -> (f32, f32) {
             .glossy(0.2, 15.0)
             .mottled(0.08)
             .with(Pattern::Noise {
-                color: mix(col, [0.0; 3], 0.4),
+                colour: mix(col, [0.0; 3], 0.4),
                 frequency: 300.0,
                 amount: 0.3,
             }),
@@ -1148,7 +1148,7 @@ fn wrist_developer(b: &mut Builder, rng: &mut ChaCha8Rng) -> (f32, f32) {
     let col = pick(rng, &[DARK[0], BRIGHT[0], BRIGHT[1], BRIGHT[4]]);
     let k = b.key();
     let foam = b.material(Material::matte(col, k).mottled(0.1).with(Pattern::Noise {
-        color: mix(col, [0.0; 3], 0.3),
+        colour: mix(col, [0.0; 3], 0.3),
         frequency: 500.0,
         amount: 0.4,
     }));
@@ -1181,7 +1181,7 @@ fn glasses(b: &mut Builder, rng: &mut ChaCha8Rng) -> (f32, f32) {
             .mottled(0.0)
             .dropout(0.5)
             .with(Pattern::Rim {
-                color: frame_col,
+                colour: frame_col,
                 axis: 1,
                 inner: lr * 0.82,
             }),
@@ -1252,7 +1252,7 @@ fn headset(b: &mut Builder, rng: &mut ChaCha8Rng) -> (f32, f32) {
         Material::matte(mix(col, [0.1; 3], 0.5), k)
             .mottled(0.1)
             .with(Pattern::Rim {
-                color: [0.08, 0.08, 0.08],
+                colour: [0.08, 0.08, 0.08],
                 axis: 1,
                 inner: cup_r * 0.7,
             }),
@@ -1291,7 +1291,7 @@ fn toothbrush(b: &mut Builder, rng: &mut ChaCha8Rng) -> (f32, f32) {
         Material::matte(col, k)
             .glossy(0.5, 40.0)
             .with(Pattern::Band {
-                color: WHITE,
+                colour: WHITE,
                 axis: 1,
                 from: -0.01,
                 to: 0.015,
@@ -1301,7 +1301,7 @@ fn toothbrush(b: &mut Builder, rng: &mut ChaCha8Rng) -> (f32, f32) {
     let k = b.key();
     let bristle_col = pick(rng, &[WHITE, [0.5, 0.8, 0.95]]);
     let bristles = b.material(Material::matte(bristle_col, k).with(Pattern::Grid {
-        color: mix(bristle_col, [0.3; 3], 0.4),
+        colour: mix(bristle_col, [0.3; 3], 0.4),
         axis: 2,
         period: 0.003,
         radius: 0.35,
@@ -1343,7 +1343,7 @@ fn card(b: &mut Builder, rng: &mut ChaCha8Rng) -> (f32, f32) {
         Material::matte(c0, k)
             .glossy(0.5, 40.0)
             .with(Pattern::Print {
-                colors: vec![pick(rng, &BRIGHT), WHITE, [0.85, 0.7, 0.3]],
+                colours: vec![pick(rng, &BRIGHT), WHITE, [0.85, 0.7, 0.3]],
                 block: range(rng, 0.012, 0.03),
                 ink: [0.05, 0.05, 0.05],
             }),
@@ -1368,13 +1368,13 @@ fn paper(b: &mut Builder, rng: &mut ChaCha8Rng) -> (f32, f32) {
         Material::matte(sheet, k)
             .mottled(0.02)
             .with(Pattern::Ruled {
-                color: [0.4, 0.5, 0.8],
+                colour: [0.4, 0.5, 0.8],
                 axis: 1,
                 period: range(rng, 0.006, 0.009),
             })
     } else {
         Material::matte(sheet, k).mottled(0.02).with(Pattern::Band {
-            color: sheet,
+            colour: sheet,
             axis: 0,
             from: -l * 0.4,
             to: l * 0.4,
@@ -1407,7 +1407,7 @@ fn towel(b: &mut Builder, rng: &mut ChaCha8Rng) -> (f32, f32) {
     );
     let k = b.key();
     let m = b.material(Material::matte(col, k).mottled(0.06).with(Pattern::Weave {
-        color: mix(col, [0.2; 3], 0.35),
+        colour: mix(col, [0.2; 3], 0.35),
         period: range(rng, 0.0007, 0.0012),
     }));
     b.cuboid(Vec3::ZERO, Vec3::new(l, w, t) * 0.5, Quat::IDENTITY, m);
@@ -1423,7 +1423,7 @@ fn shaver(b: &mut Builder, rng: &mut ChaCha8Rng) -> (f32, f32) {
         Material::matte(col, k)
             .glossy(0.5, 30.0)
             .with(Pattern::Stripes {
-                color: mix(col, [0.8; 3], 0.4),
+                colour: mix(col, [0.8; 3], 0.4),
                 axis: 1,
                 period: 0.03,
                 duty: 0.1,

@@ -120,7 +120,7 @@ impl<'a> PlacedScene<'a> {
     }
 
     /// Centre of mass of an object in the world (uniform density over its parts), metres.
-    pub fn object_center(&self, object: usize) -> Vec3 {
+    pub fn object_centre(&self, object: usize) -> Vec3 {
         let mut acc = Vec3::ZERO;
         let mut total = 0.0;
         for p in self.object_parts(object) {

@@ -202,7 +202,7 @@ pub fn render(scene: &PlacedScene, input: &RenderInput) -> Frame {
     let k = cam.intrinsics;
     let (w, h) = (k.width as usize, k.height as usize);
     let n = w * h;
-    let center = cam.center();
+    let centre = cam.centre();
     let pix = cam.pixel_to_world_dir();
     let mut zbuf = vec![f32::INFINITY; n];
     let mut owner = vec![NO_PART; n];
@@ -214,7 +214,7 @@ pub fn render(scene: &PlacedScene, input: &RenderInput) -> Frame {
         let Some((x0, y0, x1, y1)) = screen_rect(cam, part.aabb) else {
             continue;
         };
-        let lo = part.to_local(center);
+        let lo = part.to_local(centre);
         let m = part.inv_rot * pix; // pixel (x, y, 1) -> part-frame ray direction
         let obj_stamp = part.object as u16;
         for y in y0..=y1 {
@@ -258,12 +258,12 @@ pub fn render(scene: &PlacedScene, input: &RenderInput) -> Frame {
             let d = pix.x_axis * x as f32 + row_dir;
             let (albedo, nrm, spec_k, shin) = if owner[i] == NO_PART {
                 let t = if d.z < -1e-9 {
-                    -center.z / d.z
+                    -centre.z / d.z
                 } else {
                     f32::INFINITY
                 };
                 zbuf[i] = t;
-                let p = center + d * t;
+                let p = centre + d * t;
                 (
                     input.table.albedo(p.x, p.y),
                     Vec3::Z,
@@ -272,7 +272,7 @@ pub fn render(scene: &PlacedScene, input: &RenderInput) -> Frame {
                 )
             } else {
                 let part = &scene.parts[owner[i] as usize];
-                let lo = part.to_local(center);
+                let lo = part.to_local(centre);
                 let ld = part.inv_rot * d;
                 let lp = lo + ld * zbuf[i];
                 let ln = part.solid.normal_at(lp);
@@ -286,7 +286,7 @@ pub fn render(scene: &PlacedScene, input: &RenderInput) -> Frame {
                 (mat.albedo(lp, ln), nw, mat.specular, mat.shininess as i32)
             };
             let mut diffuse = nrm.dot(light).max(0.0);
-            if diffuse > 0.0 && shadows.blocked(center + d * zbuf[i] + nrm * 5e-4) {
+            if diffuse > 0.0 && shadows.blocked(centre + d * zbuf[i] + nrm * 5e-4) {
                 diffuse = 0.0;
             }
             let spec = if spec_k > 1e-3 && diffuse > 0.0 {
@@ -462,7 +462,7 @@ pub fn visible_pixel_count(scene: &PlacedScene, cam: &Camera, object: usize) -> 
     let Some((x0, y0, x1, y1)) = rect else {
         return 0;
     };
-    let center = cam.center();
+    let centre = cam.centre();
     let pix = cam.pixel_to_world_dir();
     // Only parts whose own rectangle overlaps the object's can hide it.
     let parts: Vec<_> = scene
@@ -472,7 +472,7 @@ pub fn visible_pixel_count(scene: &PlacedScene, cam: &Camera, object: usize) -> 
             screen_rect(cam, p.aabb)
                 .is_some_and(|r| r.0 <= x1 && r.2 >= x0 && r.1 <= y1 && r.3 >= y0)
         })
-        .map(|p| (p, p.to_local(center), p.inv_rot * pix))
+        .map(|p| (p, p.to_local(centre), p.inv_rot * pix))
         .collect();
     let mut count = 0;
     for y in y0..=y1 {
@@ -615,8 +615,8 @@ mod tests {
     use rapier3d::math::Pose3;
 
     /// A box of one flat colour (no mottling).
-    fn block(h: [f32; 3], color: [f32; 3]) -> ObjectModel {
-        block_with(h, Material::matte(color, 1).mottled(0.0))
+    fn block(h: [f32; 3], colour: [f32; 3]) -> ObjectModel {
+        block_with(h, Material::matte(colour, 1).mottled(0.0))
     }
 
     fn frame(models: &[ObjectModel], poses: &[Pose3], sensor: &SensorConfig) -> (Frame, Camera) {

@@ -368,7 +368,7 @@ fn attempt_scene(
     let camera = cfg.camera.sample(&mut rng, single);
     let lighting = Lighting::sample(&mut rng);
     let table = table_material(&mut rng);
-    let view = camera.center().z
+    let view = camera.centre().z
         * (camera.intrinsics.width as f32 / (2.0 * camera.intrinsics.fx))
             .min(camera.intrinsics.height as f32 / (2.0 * camera.intrinsics.fy));
     let spread = 0.8 * view;
@@ -938,7 +938,7 @@ mod tests {
                 let models = s.models();
                 let placed = PlacedScene::new(&models, &s.poses().unwrap()).unwrap();
                 for r in &s.relations {
-                    assert!(placed.object_center(r.child).z > placed.object_center(r.parent).z);
+                    assert!(placed.object_centre(r.child).z > placed.object_centre(r.parent).z);
                 }
                 for o in &s.objects {
                     if let Some(b) = o.visibility.bbox {

@@ -73,7 +73,7 @@ impl Material {
 
     /// The albedo at part-local point `p` (metres) with local normal `n`.
     pub fn albedo(&self, p: Vec3, n: Vec3) -> Rgb {
-        let mut c = self.pattern.color(self.base, p, n, self.key);
+        let mut c = self.pattern.colour(self.base, p, n, self.key);
         if self.mottle > 0.0 {
             let m = 1.0 + self.mottle * value_noise(self.key ^ 0xC0FFEE, (p * 40.0).to_array());
             c = scale(c, m);
@@ -88,40 +88,40 @@ impl Material {
 pub enum Pattern {
     /// Just the base colour.
     Plain,
-    /// Blotchy mix of the base colour and `color` (fruit skin, leather, cardboard).
+    /// Blotchy mix of the base colour and `colour` (fruit skin, leather, cardboard).
     Noise {
         /// Second colour.
-        color: Rgb,
+        colour: Rgb,
         /// Features per metre.
         frequency: f32,
         /// How much of the second colour shows (0..1).
         amount: f32,
     },
-    /// Parallel bands of `color` across `axis`.
+    /// Parallel bands of `colour` across `axis`.
     Stripes {
         /// Stripe colour.
-        color: Rgb,
+        colour: Rgb,
         /// Axis the stripes repeat along.
         axis: u8,
         /// Repeat length, metres.
         period: f32,
-        /// Fraction of each period in `color`.
+        /// Fraction of each period in `colour`.
         duty: f32,
     },
     /// Small dark spots (banana, apple lenticels).
     Speckles {
         /// Spot colour.
-        color: Rgb,
+        colour: Rgb,
         /// Spots per metre (lattice frequency).
         frequency: f32,
         /// Fraction of the surface covered (0..1).
         density: f32,
     },
-    /// A band `from..to` (metres along `axis`) in `color`, optionally printed with
+    /// A band `from..to` (metres along `axis`) in `colour`, optionally printed with
     /// text-like marks in `ink` (labels on bottles, cans, tubes).
     Band {
         /// Band colour.
-        color: Rgb,
+        colour: Rgb,
         /// Axis the band spans.
         axis: u8,
         /// Start, metres.
@@ -134,7 +134,7 @@ pub enum Pattern {
     /// A patchwork of printed colour blocks with text lines (boxes, cards).
     Print {
         /// Palette of the blocks.
-        colors: Vec<Rgb>,
+        colours: Vec<Rgb>,
         /// Block size, metres.
         block: f32,
         /// Colour of the text-like marks.
@@ -150,10 +150,10 @@ pub enum Pattern {
         /// Colour of the side faces, if different.
         sides: Option<Rgb>,
     },
-    /// Ruled lines (paper, notebooks): thin lines of `color` every `period` along `axis`.
+    /// Ruled lines (paper, notebooks): thin lines of `colour` every `period` along `axis`.
     Ruled {
         /// Line colour.
-        color: Rgb,
+        colour: Rgb,
         /// Axis the lines repeat along.
         axis: u8,
         /// Line spacing, metres.
@@ -162,7 +162,7 @@ pub enum Pattern {
     /// Buttons or dots on a grid on the `+axis` face (remote controls).
     Grid {
         /// Dot colour.
-        color: Rgb,
+        colour: Rgb,
         /// The local axis of the face carrying the dots.
         axis: u8,
         /// Grid spacing, metres.
@@ -170,24 +170,24 @@ pub enum Pattern {
         /// Dot radius as a fraction of the spacing.
         radius: f32,
     },
-    /// Woven fabric: fine crossing threads in `color` (towels).
+    /// Woven fabric: fine crossing threads in `colour` (towels).
     Weave {
         /// Thread colour.
-        color: Rgb,
+        colour: Rgb,
         /// Thread spacing, metres.
         period: f32,
     },
-    /// Wood grain with `color` as the dark rings (table tops, handles).
+    /// Wood grain with `colour` as the dark rings (table tops, handles).
     Wood {
         /// Ring colour.
-        color: Rgb,
+        colour: Rgb,
         /// Rings per metre.
         frequency: f32,
     },
     /// A coloured rim at radius `> inner` (metres) from the local `axis` (lens frames, dials).
     Rim {
         /// Rim colour.
-        color: Rgb,
+        colour: Rgb,
         /// The local axis the radius is measured from.
         axis: u8,
         /// Inner radius of the rim, metres.
@@ -196,29 +196,29 @@ pub enum Pattern {
 }
 
 impl Pattern {
-    fn color(&self, base: Rgb, p: Vec3, n: Vec3, key: u64) -> Rgb {
+    fn colour(&self, base: Rgb, p: Vec3, n: Vec3, key: u64) -> Rgb {
         match self {
             Pattern::Plain => base,
             Pattern::Noise {
-                color,
+                colour,
                 frequency,
                 amount,
             } => {
                 let v = fractal_noise(key, (p * *frequency).to_array()) * 0.5 + 0.5;
                 let w = ((v - (1.0 - amount)) / amount.max(1e-3)).clamp(0.0, 1.0);
-                mix(base, *color, w)
+                mix(base, *colour, w)
             }
             Pattern::Stripes {
-                color,
+                colour,
                 axis,
                 period,
                 duty,
             } => {
                 let u = fract01(axis_of(p, *axis) / period);
-                if u < *duty { *color } else { base }
+                if u < *duty { *colour } else { base }
             }
             Pattern::Speckles {
-                color,
+                colour,
                 frequency,
                 density,
             } => {
@@ -226,7 +226,7 @@ impl Pattern {
                 if v > 1.0 - density {
                     mix(
                         base,
-                        *color,
+                        *colour,
                         ((v - (1.0 - density)) / density.max(1e-3) * 2.0).min(1.0),
                     )
                 } else {
@@ -234,7 +234,7 @@ impl Pattern {
                 }
             }
             Pattern::Band {
-                color,
+                colour,
                 axis,
                 from,
                 to,
@@ -244,14 +244,14 @@ impl Pattern {
                 if u >= *from && u <= *to {
                     match ink {
                         Some(ink) if text_mark(key, p, *axis, 0.004) => *ink,
-                        _ => *color,
+                        _ => *colour,
                     }
                 } else {
                     base
                 }
             }
-            Pattern::Print { colors, block, ink } => {
-                if colors.is_empty() {
+            Pattern::Print { colours, block, ink } => {
+                if colours.is_empty() {
                     return base;
                 }
                 let cell = [
@@ -263,7 +263,7 @@ impl Pattern {
                 let c = if h.is_multiple_of(3) {
                     base
                 } else {
-                    colors[(h >> 8) as usize % colors.len()]
+                    colours[(h >> 8) as usize % colours.len()]
                 };
                 if text_mark(key ^ 0x77, p, 2, 0.003) && (h >> 20).is_multiple_of(2) {
                     *ink
@@ -282,19 +282,19 @@ impl Pattern {
                 }
             }
             Pattern::Ruled {
-                color,
+                colour,
                 axis,
                 period,
             } => {
                 let u = fract01(axis_of(p, *axis) / period);
                 if u < 0.12 {
-                    mix(base, *color, 0.8)
+                    mix(base, *colour, 0.8)
                 } else {
                     base
                 }
             }
             Pattern::Grid {
-                color,
+                colour,
                 axis,
                 period,
                 radius,
@@ -306,25 +306,25 @@ impl Pattern {
                 let du = fract01(u / period) - 0.5;
                 let dv = fract01(v / period) - 0.5;
                 if du * du + dv * dv < radius * radius {
-                    *color
+                    *colour
                 } else {
                     base
                 }
             }
-            Pattern::Weave { color, period } => {
+            Pattern::Weave { colour, period } => {
                 let s = ((p.x / period).sin() * (p.y / period).sin()).abs();
                 let fuzz = value_noise(key, (p * 900.0).to_array()) * 0.15;
-                mix(base, *color, (s * 0.6 + fuzz).clamp(0.0, 1.0))
+                mix(base, *colour, (s * 0.6 + fuzz).clamp(0.0, 1.0))
             }
-            Pattern::Wood { color, frequency } => {
+            Pattern::Wood { colour, frequency } => {
                 let warp = fractal_noise(key, [p.x * 6.0, p.y * 30.0, p.z * 6.0]) * 0.6;
                 let ring = ((p.y * frequency + warp * 4.0).sin() * 0.5 + 0.5).powi(3);
-                mix(base, *color, ring * 0.7)
+                mix(base, *colour, ring * 0.7)
             }
-            Pattern::Rim { color, axis, inner } => {
+            Pattern::Rim { colour, axis, inner } => {
                 let (u, v) = other_axes(p, *axis);
                 if u * u + v * v > inner * inner {
-                    *color
+                    *colour
                 } else {
                     base
                 }
@@ -516,7 +516,7 @@ mod tests {
         let m = Material::matte([0.2, 0.2, 0.2], 3)
             .mottled(0.0)
             .with(Pattern::Stripes {
-                color: [0.9, 0.0, 0.0],
+                colour: [0.9, 0.0, 0.0],
                 axis: 0,
                 period: 0.01,
                 duty: 0.5,
@@ -526,20 +526,20 @@ mod tests {
         assert_eq!(m.albedo(Vec3::new(0.012, 0.0, 0.0), Vec3::Z)[0], 0.9);
         let patterns = [
             Pattern::Noise {
-                color: [1.0; 3],
+                colour: [1.0; 3],
                 frequency: 50.0,
                 amount: 0.5,
             },
             Pattern::Wood {
-                color: [0.0; 3],
+                colour: [0.0; 3],
                 frequency: 80.0,
             },
             Pattern::Weave {
-                color: [1.0; 3],
+                colour: [1.0; 3],
                 period: 0.001,
             },
             Pattern::Print {
-                colors: vec![[1.0, 0.0, 0.0]],
+                colours: vec![[1.0, 0.0, 0.0]],
                 block: 0.02,
                 ink: [0.0; 3],
             },

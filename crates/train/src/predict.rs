@@ -293,7 +293,7 @@ mod tests {
         assert_eq!(image_id(Path::new("/x/pcd0100r.png")), "pcd0100");
         assert_eq!(image_id(Path::new("01076.jpg")), "01076");
         assert_eq!(image_id(Path::new("pcd01r.png")), "pcd01r");
-        assert_eq!(image_id(Path::new("color.png")), "color");
+        assert_eq!(image_id(Path::new("colour.png")), "colour");
     }
 
     #[test]

@@ -157,7 +157,7 @@ pub fn write_tiny_vmrd(dir: &Path, n: usize, size: u32, seed: u64) -> Result<(),
             } else {
                 (h * 1.2, h * 0.5, std::f64::consts::FRAC_PI_2)
             };
-            let c = b.center();
+            let c = b.centre();
             GraspAnn {
                 corners: GraspRect::new(c.x, c.y, opening, jaw, angle).corners(),
                 object: Some(object),
