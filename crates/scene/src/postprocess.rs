@@ -363,13 +363,56 @@ pub fn postprocess(
     config: &PostprocessConfig,
 ) -> Result<Scene, SceneError> {
     config.validate()?;
-    let n_classes = class_names.len();
-    check_detections(objects, grasps, n_classes)?;
+    check_detections(objects, grasps, class_names.len())?;
+    let input = Input {
+        objects,
+        grasps,
+        class_names,
+        config,
+    };
+    let kept_objects = object_nms(&input);
+    let kept_grasps = grasp_nms(&input);
+    let paired = pair(&input, &kept_objects, &kept_grasps);
+    let children_of = related_classes(&input, &kept_objects, |o| &o.cc);
+    let parents_of = related_classes(&input, &kept_objects, |o| &o.fc);
+    let candidates = candidate_relations(&input, &kept_objects, &children_of, &parents_of);
+    let graph = RelationGraph::new(kept_objects.kept.len(), candidates)?;
+    Ok(build_scene(
+        &input,
+        &kept_objects,
+        &kept_grasps,
+        &paired,
+        &children_of,
+        &parents_of,
+        &graph,
+    ))
+}
 
-    // 1-2. Objects: score filter, per-class NMS, best first, cap.
+/// The arguments of one [`postprocess`] call, as every step reads them.
+struct Input<'a> {
+    objects: &'a [ObjectDet],
+    grasps: &'a [GraspDet],
+    class_names: &'a [String],
+    config: &'a PostprocessConfig,
+}
+
+/// The detections of one kind that pass the score filter and NMS (steps 1-2), with the
+/// score and class of every input detection.
+struct Kept<C> {
+    /// Score of each input detection, indexed like the input.
+    score: Vec<f32>,
+    /// Class of each input detection, indexed like the input.
+    class: Vec<C>,
+    /// Indices into the input of the kept detections, best first.
+    kept: Vec<usize>,
+}
+
+/// Steps 1-2 for objects: score filter, per-class NMS, best first, cap at `max_objects`.
+fn object_nms(input: &Input) -> Kept<usize> {
+    let (objects, config) = (input.objects, input.config);
     let obj_score: Vec<f32> = objects.iter().map(ObjectDet::score).collect();
     let obj_class: Vec<usize> = objects.iter().map(ObjectDet::class).collect();
-    let mut by_class: Vec<Vec<usize>> = vec![Vec::new(); n_classes];
+    let mut by_class: Vec<Vec<usize>> = vec![Vec::new(); input.class_names.len()];
     for (i, &s) in obj_score.iter().enumerate() {
         if s > config.object_score_threshold {
             by_class[obj_class[i]].push(i);
@@ -390,8 +433,16 @@ pub fn postprocess(
     }
     best_first(&mut kept_objects, |i| obj_score[i]);
     kept_objects.truncate(config.max_objects);
+    Kept {
+        score: obj_score,
+        class: obj_class,
+        kept: kept_objects,
+    }
+}
 
-    // 1-2. Grasps: score filter, rotated NMS (per class by default), best first.
+/// Steps 1-2 for grasps: score filter, rotated NMS (per class by default), best first.
+fn grasp_nms(input: &Input) -> Kept<Option<usize>> {
+    let (grasps, config) = (input.grasps, input.config);
     let grasp_class: Vec<Option<usize>> = grasps.iter().map(GraspDet::class).collect();
     // `GraspDet::score` without a second argmax.
     let grasp_score: Vec<f32> = grasps
@@ -408,7 +459,7 @@ pub fn postprocess(
         (true, Some(c)) => c + 1,
         _ => 0,
     };
-    let mut groups: Vec<Vec<usize>> = vec![Vec::new(); n_classes + 1];
+    let mut groups: Vec<Vec<usize>> = vec![Vec::new(); input.class_names.len() + 1];
     for (i, &s) in grasp_score.iter().enumerate() {
         if s > config.grasp_score_threshold {
             groups[key(i)].push(i);
@@ -428,61 +479,106 @@ pub fn postprocess(
         kept_grasps.extend(kept.into_iter().map(|k| members[k]));
     }
     best_first(&mut kept_grasps, |i| grasp_score[i]);
+    Kept {
+        score: grasp_score,
+        class: grasp_class,
+        kept: kept_grasps,
+    }
+}
 
-    let class_name = |c: Option<usize>| c.and_then(|c| class_names.get(c).cloned());
-
-    // 3. Pairing: best same-class grasp overlapping the box enough.
+/// Step 3, grouping: the kept grasps of each class, best first (class-less ones left out).
+fn grasps_by_class(kept_grasps: &Kept<Option<usize>>, n_classes: usize) -> Vec<Vec<usize>> {
     let mut grasps_of_class: Vec<Vec<usize>> = vec![Vec::new(); n_classes];
-    for &g in &kept_grasps {
-        if let Some(c) = grasp_class[g] {
+    for &g in &kept_grasps.kept {
+        if let Some(c) = kept_grasps.class[g] {
             grasps_of_class[c].push(g); // stays best first
         }
     }
-    let paired: Vec<Option<usize>> = kept_objects
+    grasps_of_class
+}
+
+/// Step 3, pairing: for each kept object, the best same-class grasp overlapping its box
+/// enough.
+fn pair(
+    input: &Input,
+    kept_objects: &Kept<usize>,
+    kept_grasps: &Kept<Option<usize>>,
+) -> Vec<Option<usize>> {
+    let config = input.config;
+    let grasps_of_class = grasps_by_class(kept_grasps, input.class_names.len());
+    kept_objects
+        .kept
         .iter()
         .map(|&o| {
-            let bbox = &objects[o].bbox;
+            let bbox = &input.objects[o].bbox;
             // Best first, so the first one passing the threshold is the best-scoring.
-            grasps_of_class[obj_class[o]].iter().copied().find(|&g| {
-                config.pairing_overlap.measure(&grasps[g].rect, bbox) > config.pairing_threshold
-            })
+            grasps_of_class[kept_objects.class[o]]
+                .iter()
+                .copied()
+                .find(|&g| {
+                    config.pairing_overlap.measure(&input.grasps[g].rect, bbox)
+                        > config.pairing_threshold
+                })
         })
-        .collect();
+        .collect()
+}
 
-    // 4. Relations. `kept_objects[k]` is scene object k.
-    let children_of: Vec<Vec<usize>> = kept_objects
+/// Step 4: for each scene object (`kept_objects.kept[k]` is scene object k), the classes
+/// whose score in `scores` (its CC or FC vector) is above the relation threshold.
+fn related_classes(
+    input: &Input,
+    kept_objects: &Kept<usize>,
+    scores: impl Fn(&ObjectDet) -> &[f32],
+) -> Vec<Vec<usize>> {
+    kept_objects
+        .kept
         .iter()
-        .map(|&o| classes_above(&objects[o].cc, class_names, config.relation_score_threshold))
-        .collect();
-    let parents_of: Vec<Vec<usize>> = kept_objects
-        .iter()
-        .map(|&o| classes_above(&objects[o].fc, class_names, config.relation_score_threshold))
-        .collect();
-    // The other scene object of class `c` overlapping scene object `k` best.
-    let best_match = |k: usize, c: usize| -> Option<usize> {
-        let bbox = &objects[kept_objects[k]].bbox;
-        let mut best: Option<(usize, f64)> = None;
-        for (j, &o) in kept_objects.iter().enumerate() {
-            if j == k || obj_class[o] != c {
-                continue;
-            }
-            let overlap = config.child_overlap.measure(bbox, &objects[o].bbox);
-            if overlap <= config.child_overlap_threshold {
-                continue;
-            }
-            // Scene objects are best first, so on equal overlap the earlier one (higher
-            // score, then lower index) stays.
-            if best.is_none_or(|(_, b)| overlap > b) {
-                best = Some((j, overlap));
-            }
+        .map(|&o| {
+            classes_above(
+                scores(&input.objects[o]),
+                input.class_names,
+                input.config.relation_score_threshold,
+            )
+        })
+        .collect()
+}
+
+/// Step 4: the other scene object of class `c` overlapping scene object `k` best.
+fn best_match(input: &Input, kept_objects: &Kept<usize>, k: usize, c: usize) -> Option<usize> {
+    let (objects, config) = (input.objects, input.config);
+    let bbox = &objects[kept_objects.kept[k]].bbox;
+    let mut best: Option<(usize, f64)> = None;
+    for (j, &o) in kept_objects.kept.iter().enumerate() {
+        if j == k || kept_objects.class[o] != c {
+            continue;
         }
-        best.map(|(j, _)| j)
-    };
+        let overlap = config.child_overlap.measure(bbox, &objects[o].bbox);
+        if overlap <= config.child_overlap_threshold {
+            continue;
+        }
+        // Scene objects are best first, so on equal overlap the earlier one (higher
+        // score, then lower index) stays.
+        if best.is_none_or(|(_, b)| overlap > b) {
+            best = Some((j, overlap));
+        }
+    }
+    best.map(|(j, _)| j)
+}
+
+/// Step 4: the candidate edges between scene objects, from CC and (with `use_fc`) FC,
+/// before cycles are broken.
+fn candidate_relations(
+    input: &Input,
+    kept_objects: &Kept<usize>,
+    children_of: &[Vec<usize>],
+    parents_of: &[Vec<usize>],
+) -> Vec<Relation> {
+    let objects = input.objects;
     let mut candidates: Vec<Relation> = Vec::new();
     for (k, classes) in children_of.iter().enumerate() {
-        let cc = &objects[kept_objects[k]].cc;
+        let cc = &objects[kept_objects.kept[k]].cc;
         for &c in classes {
-            if let Some(child) = best_match(k, c) {
+            if let Some(child) = best_match(input, kept_objects, k, c) {
                 candidates.push(Relation {
                     parent: k,
                     child,
@@ -491,11 +587,11 @@ pub fn postprocess(
             }
         }
     }
-    if config.use_fc {
+    if input.config.use_fc {
         for (k, classes) in parents_of.iter().enumerate() {
-            let fc = &objects[kept_objects[k]].fc;
+            let fc = &objects[kept_objects.kept[k]].fc;
             for &c in classes {
-                if let Some(parent) = best_match(k, c) {
+                if let Some(parent) = best_match(input, kept_objects, k, c) {
                     candidates.push(Relation {
                         parent,
                         child: k,
@@ -505,33 +601,53 @@ pub fn postprocess(
             }
         }
     }
-    let graph = RelationGraph::new(kept_objects.len(), candidates)?;
+    candidates
+}
 
+/// The scene: the kept objects with their paired grasp and relation classes, the best
+/// `max_grasps` kept grasps, and the relation graph's edges.
+fn build_scene(
+    input: &Input,
+    kept_objects: &Kept<usize>,
+    kept_grasps: &Kept<Option<usize>>,
+    paired: &[Option<usize>],
+    children_of: &[Vec<usize>],
+    parents_of: &[Vec<usize>],
+    graph: &RelationGraph,
+) -> Scene {
+    let (objects, grasps, class_names) = (input.objects, input.grasps, input.class_names);
+    let class_name = |c: Option<usize>| c.and_then(|c| class_names.get(c).cloned());
     let scene_grasp = |g: usize| {
-        SceneGrasp::from_rect(&grasps[g].rect, grasp_score[g], class_name(grasp_class[g]))
+        SceneGrasp::from_rect(
+            &grasps[g].rect,
+            kept_grasps.score[g],
+            class_name(kept_grasps.class[g]),
+        )
     };
     let names = |v: &[usize]| v.iter().map(|&c| class_names[c].clone()).collect();
-    Ok(Scene {
+    Scene {
         objects: kept_objects
+            .kept
             .iter()
             .enumerate()
             .map(|(k, &o)| SceneObject {
                 bbox: objects[o].bbox,
-                class: class_names[obj_class[o]].clone(),
-                score: obj_score[o],
+                class: class_names[kept_objects.class[o]].clone(),
+                score: kept_objects.score[o],
                 grasp: paired[k].map(scene_grasp),
                 children: names(&children_of[k]),
                 parents: names(&parents_of[k]),
             })
             .collect(),
         grasps: kept_grasps
+            .kept
             .iter()
-            .take(config.max_grasps)
+            .take(input.config.max_grasps)
             .map(|&g| scene_grasp(g))
             .collect(),
         relations: graph.relations().to_vec(),
         dropped_relations: graph.dropped().to_vec(),
-    })
+    }
 }
 
 #[cfg(test)]
