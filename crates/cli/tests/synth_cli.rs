@@ -130,7 +130,7 @@ fn bad_arguments_are_clear_errors() {
         .arg(a.path())
         .assert()
         .failure()
-        .stderr(predicate::str::contains("single-object scenes"));
+        .stderr(predicate::str::contains("single-object piles"));
     mtgrasp()
         .args(["synth", "vmrd", "--scenes", "2", "--size", "640", "--out"])
         .arg(a.path())
@@ -156,5 +156,5 @@ fn bad_arguments_are_clear_errors() {
         .arg(a.path())
         .assert()
         .failure()
-        .stderr(predicate::str::contains("unknown scene kind"));
+        .stderr(predicate::str::contains("unknown pile kind"));
 }

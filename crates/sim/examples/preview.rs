@@ -1,24 +1,24 @@
-//! Renders a few scenes to PNG files for a quick look: colour, sensor depth, instances.
+//! Renders a few piles to PNG files for a quick look: colour, sensor depth, instances.
 //!
 //! `cargo run -p mtgrasp-sim --release --example preview -- OUT_DIR [KIND] [SEED] [COUNT]`
 
-use mtgrasp_sim::{SceneConfig, SceneKind, generate_scene};
+use mtgrasp_sim::{PileConfig, PileKind, generate_pile};
 use std::path::PathBuf;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let out = PathBuf::from(args.get(1).map(String::as_str).unwrap_or("preview"));
-    let kind: SceneKind = args.get(2).map(String::as_str).unwrap_or("mixed").parse()?;
+    let kind: PileKind = args.get(2).map(String::as_str).unwrap_or("mixed").parse()?;
     let seed: u64 = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(1);
     let count: u64 = args.get(4).map(|s| s.parse()).transpose()?.unwrap_or(4);
     std::fs::create_dir_all(&out)?;
-    let cfg = SceneConfig {
+    let cfg = PileConfig {
         kind,
-        ..SceneConfig::default()
+        ..PileConfig::default()
     };
     for i in 0..count {
         let t = std::time::Instant::now();
-        let g = generate_scene(&cfg, seed, i)?;
+        let g = generate_pile(&cfg, seed, i)?;
         let f = &g.frame;
         let (w, h) = (f.width, f.height);
         let mut rgb = image::RgbImage::from_raw(w, h, f.rgb.clone()).ok_or("size")?;
@@ -59,7 +59,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         inst.save(out.join(format!("{i:03}_inst.png")))?;
         let s = &g.state;
         println!(
-            "scene {i}: {} attempt {} settled {} ({} steps) kind ok {} objects [{}] relations {:?} grasps {} in {:?}",
+            "pile {i}: {} attempt {} settled {} ({} steps) kind ok {} objects [{}] relations {:?} grasps {} in {:?}",
             s.kind,
             s.attempt,
             s.settled,

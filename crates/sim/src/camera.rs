@@ -61,14 +61,14 @@ impl Intrinsics {
     }
 }
 
-/// How the camera is placed for each scene.
+/// How the camera is placed for each pile.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CameraConfig {
     /// Intrinsics (image size included).
     pub intrinsics: Intrinsics,
     /// Height of the camera centre above the table for piles, `[min, max]` metres.
     pub height_range: [f32; 2],
-    /// Height for single-object (Cornell-like) scenes, `[min, max]` metres.
+    /// Height for single-object (Cornell-like) piles, `[min, max]` metres.
     pub single_height_range: [f32; 2],
     /// Largest tilt of the optical axis away from straight down, degrees.
     pub max_tilt_deg: f32,
@@ -114,7 +114,7 @@ impl CameraConfig {
         Ok(())
     }
 
-    /// A random camera for one scene.
+    /// A random camera for one pile.
     pub fn sample(&self, rng: &mut impl RngExt, single: bool) -> Camera {
         let r = if single {
             self.single_height_range
@@ -221,7 +221,7 @@ impl Camera {
     }
 }
 
-/// A camera as stored in a scene file.
+/// A camera as stored in a pile's world file (`World/ID.json`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CameraRecord {
     /// Intrinsics.
@@ -244,7 +244,7 @@ impl CameraRecord {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rng::scene_rng;
+    use crate::rng::pile_rng;
 
     #[test]
     fn straight_down_camera_projects_the_centre_to_the_principal_point() {
@@ -262,7 +262,7 @@ mod tests {
     #[test]
     fn pixel_rays_reproject_to_their_pixels() {
         let cfg = CameraConfig::default();
-        let mut rng = scene_rng(5, 1, 0, 0);
+        let mut rng = pile_rng(5, 1, 0, 0);
         for _ in 0..20 {
             let cam = cfg.sample(&mut rng, false);
             let m = cam.pixel_to_world_dir();

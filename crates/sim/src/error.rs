@@ -7,15 +7,16 @@ use thiserror::Error;
 /// An error of the simulator.
 #[derive(Debug, Error)]
 pub enum SimError {
-    /// A configuration or stored-scene value is out of range (message says which).
+    /// A configuration or stored-pile value is out of range (message says which).
     #[error("invalid simulation setting: {0}")]
     Invalid(String),
     /// Writing the data set failed (through the data crate: file and reason).
     #[error(transparent)]
     Data(#[from] DataError),
-    /// A scene file could not be read or parsed.
+    /// A file of an earlier run (a pile's `World/ID.json`, `synth.json`) could not be read,
+    /// parsed or used (message says why).
     #[error("{}: {message}", path.display())]
-    SceneFile {
+    StoredFile {
         /// The file.
         path: PathBuf,
         /// What is wrong.

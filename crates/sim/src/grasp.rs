@@ -20,7 +20,7 @@
 
 use crate::SimError;
 use crate::camera::Camera;
-use crate::placed::PlacedScene;
+use crate::placed::PlacedPile;
 use crate::render::{Frame, TABLE};
 use mtgrasp_geometry::Point;
 use rand::RngExt;
@@ -180,7 +180,7 @@ pub enum Verdict {
 /// A top-down grasp in the world.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Grasp3d {
-    /// The object grasped (scene object index).
+    /// The object grasped (pile object index).
     pub object: usize,
     /// Centre between the finger pads at fingertip height, metres.
     pub centre: [f32; 3],
@@ -228,7 +228,7 @@ const CONTACT_BAND: f32 = 0.0015;
 /// the table clearance); the first depth that passes every check is kept, else the
 /// shallowest attempt is returned with its verdict.
 pub fn evaluate(
-    scene: &PlacedScene,
+    pile: &PlacedPile,
     object: usize,
     surface: Vec3,
     angle: f32,
@@ -247,18 +247,18 @@ pub fn evaluate(
             break; // already at the table
         }
         last_tip = tip;
-        let r = evaluate_at(scene, object, surface, angle, tip, g);
+        let r = evaluate_at(pile, object, surface, angle, tip, g);
         if r.verdict == Verdict::Ok {
             return r;
         }
         first.get_or_insert(r);
     }
-    first.unwrap_or_else(|| evaluate_at(scene, object, surface, angle, last_tip, g))
+    first.unwrap_or_else(|| evaluate_at(pile, object, surface, angle, last_tip, g))
 }
 
 /// [`evaluate`] with the fingertips at height `tip`.
 fn evaluate_at(
-    scene: &PlacedScene,
+    pile: &PlacedPile,
     object: usize,
     surface: Vec3,
     angle: f32,
@@ -295,7 +295,7 @@ fn evaluate_at(
     // are where the pads touch. Hits per side: (coordinate along d, outward normal).
     let mut side1: Vec<(f32, Vec3)> = Vec::with_capacity(12);
     let mut side2: Vec<(f32, Vec3)> = Vec::with_capacity(12);
-    let parts = scene.object_parts(object);
+    let parts = pile.object_parts(object);
     let mut spans: Vec<(f32, f32, usize)> = Vec::with_capacity(parts.len());
     for &z in &heights {
         for &s in &offsets {
@@ -346,7 +346,7 @@ fn evaluate_at(
         out.verdict = Verdict::NotAntipodal;
         return out;
     }
-    out.verdict = collisions(scene, &out, g);
+    out.verdict = collisions(pile, &out, g);
     out
 }
 
@@ -394,15 +394,15 @@ fn gripper_boxes(g3: &Grasp3d, g: &GripperConfig, top: f32) -> [(Pose3, Vec3); 4
 }
 
 /// Checks 3 and 4 of the module doc with parry intersection tests.
-fn collisions(scene: &PlacedScene, g3: &Grasp3d, g: &GripperConfig) -> Verdict {
+fn collisions(pile: &PlacedPile, g3: &Grasp3d, g: &GripperConfig) -> Verdict {
     if g3.centre[2] < g.table_clearance * 0.999 {
         return Verdict::FingerCollision;
     }
-    let boxes = gripper_boxes(g3, g, scene.top() + 0.01);
+    let boxes = gripper_boxes(g3, g, pile.top() + 0.01);
     for (k, (pose, half)) in boxes.iter().enumerate() {
         let cub = Cuboid::new(*half);
         let r = half.length();
-        for part in &scene.parts {
+        for part in &pile.parts {
             // Fingers and palm must miss everything; the space between the fingers must
             // hold nothing but the target.
             if k == 2 && part.object == g3.object {
@@ -434,7 +434,7 @@ fn collisions(scene: &PlacedScene, g3: &Grasp3d, g: &GripperConfig) -> Verdict {
 /// closing from each open pad (parry ray casts, GJK for curved shapes) meets the object
 /// inside the opening; the fingers, the palm and the space between the fingers are free
 /// (parry intersection tests against every part, no pre-filter). Returns what fails.
-pub fn verify(scene: &PlacedScene, g3: &Grasp3d, g: &GripperConfig) -> Verdict {
+pub fn verify(pile: &PlacedPile, g3: &Grasp3d, g: &GripperConfig) -> Verdict {
     let d = g3.closing_dir();
     let c = Vec3::from_array(g3.centre);
     if !(g3.opening <= g.max_opening + 1e-6 && g3.opening >= g3.width && g3.width > 0.0) {
@@ -445,7 +445,7 @@ pub fn verify(scene: &PlacedScene, g3: &Grasp3d, g: &GripperConfig) -> Verdict {
         .min(c.z + g.finger_length)
         .max(c.z + 0.0005);
     let meets = |from: Vec3, dir: Vec3| {
-        scene.object_parts(g3.object).iter().any(|part| {
+        pile.object_parts(g3.object).iter().any(|part| {
             part.shape
                 .cast_ray(&part.pose, &Ray::new(from, dir), g3.opening, true)
                 .is_some()
@@ -460,10 +460,10 @@ pub fn verify(scene: &PlacedScene, g3: &Grasp3d, g: &GripperConfig) -> Verdict {
     if !(closes(1.0) && closes(-1.0)) {
         return Verdict::Missed;
     }
-    let top = scene.top() + 0.01;
+    let top = pile.top() + 0.01;
     for (k, (pose, half)) in gripper_boxes(g3, g, top).iter().enumerate() {
         let cub = Cuboid::new(*half);
-        for part in &scene.parts {
+        for part in &pile.parts {
             if k == 2 && part.object == g3.object {
                 continue;
             }
@@ -484,7 +484,7 @@ pub fn verify(scene: &PlacedScene, g3: &Grasp3d, g: &GripperConfig) -> Verdict {
 /// Samples grasps on every annotated object. Returns the kept positives and, when asked,
 /// some negatives (rejected candidates that touched the object), in a deterministic order.
 pub fn sample_grasps(
-    scene: &PlacedScene,
+    pile: &PlacedPile,
     frame: &Frame,
     camera: &Camera,
     annotated: &[bool],
@@ -492,7 +492,7 @@ pub fn sample_grasps(
     rng: &mut ChaCha8Rng,
 ) -> Vec<Grasp3d> {
     let w = frame.width as usize;
-    let n = scene.models.len();
+    let n = pile.models.len();
     let mut pixels: Vec<Vec<u32>> = vec![Vec::new(); n];
     for (i, &id) in frame.instance.iter().enumerate() {
         if id != TABLE {
@@ -539,7 +539,7 @@ pub fn sample_grasps(
                 rng.random_range(0.0..std::f32::consts::PI)
             };
             let surface = world_of(i);
-            let g3 = evaluate(scene, o, surface, angle, &cfg.gripper);
+            let g3 = evaluate(pile, o, surface, angle, &cfg.gripper);
             let inside = g3
                 .image_corners(camera, cfg.gripper.jaw_size)
                 .is_some_and(|c| {
@@ -595,19 +595,19 @@ mod tests {
     fn a_box_is_grasped_across_its_short_side_only() {
         let models = vec![block(0.08, 0.02, 0.02)];
         let poses = vec![Pose3::from_translation(Vec3::new(0.0, 0.0, 0.02))];
-        let scene = PlacedScene::new(&models, &poses).unwrap();
+        let pile = PlacedPile::new(&models, &poses).unwrap();
         let g = GripperConfig::default();
         let top = Vec3::new(0.0, 0.0, 0.04);
-        let across = evaluate(&scene, 0, top, std::f32::consts::FRAC_PI_2, &g);
+        let across = evaluate(&pile, 0, top, std::f32::consts::FRAC_PI_2, &g);
         assert_eq!(across.verdict, Verdict::Ok, "{across:?}");
         assert!((across.width - 0.04).abs() < 1e-4);
         assert!((across.opening - (0.04 + 2.0 * g.clearance)).abs() < 1e-4);
-        assert_eq!(verify(&scene, &across, &g), Verdict::Ok);
-        let along = evaluate(&scene, 0, top, 0.0, &g);
+        assert_eq!(verify(&pile, &across, &g), Verdict::Ok);
+        let along = evaluate(&pile, 0, top, 0.0, &g);
         assert_eq!(along.verdict, Verdict::BadWidth);
         // 45 degrees across a box corner region: contacts on faces at 45 degrees to the
         // closing line, outside a 26.6 degree friction cone.
-        let diag = evaluate(&scene, 0, Vec3::new(0.06, 0.0, 0.04), 0.8, &g);
+        let diag = evaluate(&pile, 0, Vec3::new(0.06, 0.0, 0.04), 0.8, &g);
         assert_ne!(diag.verdict, Verdict::Ok);
     }
 
@@ -618,10 +618,10 @@ mod tests {
             Pose3::from_translation(Vec3::new(0.0, 0.0, 0.02)),
             Pose3::from_translation(Vec3::new(0.0, 0.0, 0.0505)),
         ];
-        let scene = PlacedScene::new(&models, &poses).unwrap();
+        let pile = PlacedPile::new(&models, &poses).unwrap();
         let g = GripperConfig::default();
         let under = evaluate(
-            &scene,
+            &pile,
             0,
             Vec3::new(0.0, 0.0, 0.04),
             std::f32::consts::FRAC_PI_2,
@@ -630,7 +630,7 @@ mod tests {
         assert_ne!(under.verdict, Verdict::Ok);
         // Away from the object on top, the same grasp is fine.
         let aside = evaluate(
-            &scene,
+            &pile,
             0,
             Vec3::new(0.04, 0.0, 0.04),
             std::f32::consts::FRAC_PI_2,
@@ -638,41 +638,41 @@ mod tests {
         );
         assert_eq!(aside.verdict, Verdict::Ok, "{aside:?}");
         // The object on top can itself be grasped across its short side.
-        let top = evaluate(&scene, 1, Vec3::new(0.0, 0.03, 0.06), 0.0, &g);
+        let top = evaluate(&pile, 1, Vec3::new(0.0, 0.03, 0.06), 0.0, &g);
         assert_eq!(top.verdict, Verdict::Ok, "{top:?}");
     }
 
     #[test]
     fn a_tape_is_grasped_across_its_wall_with_a_finger_in_the_hole() {
-        let mut b = crate::library::generate(14, &mut crate::rng::scene_rng(1, 1, 0, 0)).unwrap();
+        let mut b = crate::library::generate(14, &mut crate::rng::pile_rng(1, 1, 0, 0)).unwrap();
         // A ring lying flat: 12 segments, outer radius from the model.
         let (lo, hi) = b.local_aabb();
         b.parts.truncate(12); // the outer ring only: a wide hole in the middle
         let models = vec![b];
         let poses = vec![Pose3::from_translation(Vec3::new(0.0, 0.0, -lo.z))];
-        let scene = PlacedScene::new(&models, &poses).unwrap();
+        let pile = PlacedPile::new(&models, &poses).unwrap();
         let outer = hi.x;
         let g = GripperConfig::default();
         // On top of the wall at +x, closing radially.
-        let wall = scene
+        let wall = pile
             .ray_object(0, Vec3::new(outer - 0.003, 0.0, 1.0), -Vec3::Z, 2.0)
             .map(|(t, _)| Vec3::new(outer - 0.003, 0.0, 1.0 - t))
             .unwrap();
-        let r = evaluate(&scene, 0, wall, 0.0, &g);
+        let r = evaluate(&pile, 0, wall, 0.0, &g);
         assert_eq!(r.verdict, Verdict::Ok, "{r:?}");
         assert!(r.width < 0.03, "the wall, not the whole ring: {}", r.width);
-        assert_eq!(verify(&scene, &r, &g), Verdict::Ok);
+        assert_eq!(verify(&pile, &r, &g), Verdict::Ok);
         // The same grasp with a too small opening, or moved onto the wall, fails the check.
         let tight = Grasp3d {
             opening: r.width * 0.5,
             ..r.clone()
         };
-        assert_eq!(verify(&scene, &tight, &g), Verdict::BadWidth);
+        assert_eq!(verify(&pile, &tight, &g), Verdict::BadWidth);
         let moved = Grasp3d {
             centre: [r.centre[0] - r.opening * 0.5, r.centre[1], r.centre[2]],
             ..r.clone()
         };
-        assert_ne!(verify(&scene, &moved, &g), Verdict::Ok);
+        assert_ne!(verify(&pile, &moved, &g), Verdict::Ok);
     }
 
     #[test]
@@ -687,20 +687,20 @@ mod tests {
         };
         let models = vec![ball];
         let poses = vec![Pose3::from_translation(Vec3::new(0.0, 0.0, 0.03))];
-        let scene = PlacedScene::new(&models, &poses).unwrap();
+        let pile = PlacedPile::new(&models, &poses).unwrap();
         let g = GripperConfig {
             grasp_depth: 0.03,
             max_grasp_depth: 0.03,
             ..GripperConfig::default()
         };
-        let ok = evaluate(&scene, 0, Vec3::new(0.0, 0.0, 0.06), 0.3, &g);
+        let ok = evaluate(&pile, 0, Vec3::new(0.0, 0.0, 0.06), 0.3, &g);
         assert_eq!(ok.verdict, Verdict::Ok, "{ok:?}");
         let shallow = GripperConfig {
             grasp_depth: 0.005,
             max_grasp_depth: 0.005,
             ..g
         };
-        let bad = evaluate(&scene, 0, Vec3::new(0.0, 0.0, 0.06), 0.3, &shallow);
+        let bad = evaluate(&pile, 0, Vec3::new(0.0, 0.0, 0.06), 0.3, &shallow);
         assert_eq!(bad.verdict, Verdict::NotAntipodal, "{bad:?}");
     }
 }

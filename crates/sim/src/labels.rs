@@ -2,7 +2,7 @@
 //! and the "lies on" relations of the contact graph.
 
 use crate::SimError;
-use crate::placed::PlacedScene;
+use crate::placed::PlacedPile;
 use crate::render::{Frame, TABLE};
 use mtgrasp_geometry::BBox;
 use rapier3d::parry::query;
@@ -110,12 +110,16 @@ pub fn visibility(frame: &Frame, cfg: &LabelConfig) -> Vec<Visibility> {
         .collect()
 }
 
-/// "`child` lies on `parent`" (VMRD: `parent` is a father of `child`).
+/// A ground-truth relation label: "`child` lies on `parent`" (VMRD: `parent` is a father
+/// of `child`), read off the settled contact graph by [`relations`].
+///
+/// Named apart from `mtgrasp_scene::Relation`, the pile graph's relation, which is a
+/// predicted edge with a score; this one is exact and has none.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
-pub struct Relation {
-    /// The object underneath (scene object index).
+pub struct LiesOn {
+    /// The object underneath (pile object index).
     pub parent: usize,
-    /// The object on top (scene object index).
+    /// The object on top (pile object index).
     pub child: usize,
 }
 
@@ -125,14 +129,14 @@ pub struct Relation {
 ///
 /// Every edge goes from a lower to a strictly higher centre of mass, so the graph is
 /// acyclic. Sorted by `(parent, child)`, no duplicates.
-pub fn relations(scene: &PlacedScene, cfg: &LabelConfig) -> Vec<Relation> {
-    let n = scene.models.len();
+pub fn relations(pile: &PlacedPile, cfg: &LabelConfig) -> Vec<LiesOn> {
+    let n = pile.models.len();
     let cos_max = cfg.max_support_angle_deg.to_radians().cos();
-    let centres: Vec<_> = (0..n).map(|o| scene.object_centre(o)).collect();
+    let centres: Vec<_> = (0..n).map(|o| pile.object_centre(o)).collect();
     let mut out = Vec::new();
     for a in 0..n {
         for b in (a + 1)..n {
-            let (aa, ab) = (scene.object_aabb(a), scene.object_aabb(b));
+            let (aa, ab) = (pile.object_aabb(a), pile.object_aabb(b));
             let m = cfg.touch_distance;
             if aa.0.x > ab.1.x + m
                 || ab.0.x > aa.1.x + m
@@ -153,8 +157,8 @@ pub fn relations(scene: &PlacedScene, cfg: &LabelConfig) -> Vec<Relation> {
                 continue;
             }
             let mut supports = false;
-            'parts: for pl in scene.object_parts(lower) {
-                for pu in scene.object_parts(upper) {
+            'parts: for pl in pile.object_parts(lower) {
+                for pu in pile.object_parts(upper) {
                     if pl.aabb.0.cmpgt(pu.aabb.1 + m).any() || pu.aabb.0.cmpgt(pl.aabb.1 + m).any()
                     {
                         continue;
@@ -170,7 +174,7 @@ pub fn relations(scene: &PlacedScene, cfg: &LabelConfig) -> Vec<Relation> {
                 }
             }
             if supports {
-                out.push(Relation {
+                out.push(LiesOn {
                     parent: lower,
                     child: upper,
                 });
@@ -182,7 +186,7 @@ pub fn relations(scene: &PlacedScene, cfg: &LabelConfig) -> Vec<Relation> {
 }
 
 /// Whether a relation list is acyclic (a topological order exists).
-pub fn is_acyclic(n: usize, rels: &[Relation]) -> bool {
+pub fn is_acyclic(n: usize, rels: &[LiesOn]) -> bool {
     let mut indeg = vec![0usize; n];
     for r in rels {
         if r.parent >= n || r.child >= n {
@@ -223,11 +227,11 @@ mod tests {
             // touching block 0's side, not on top of it
             Pose3::from_translation(Vec3::new(0.0705, 0.0, 0.025)),
         ];
-        let scene = PlacedScene::new(&models, &poses).unwrap();
-        let rels = relations(&scene, &LabelConfig::default());
+        let pile = PlacedPile::new(&models, &poses).unwrap();
+        let rels = relations(&pile, &LabelConfig::default());
         assert_eq!(
             rels,
-            vec![Relation {
+            vec![LiesOn {
                 parent: 0,
                 child: 1
             }]
@@ -236,11 +240,11 @@ mod tests {
         assert!(!is_acyclic(
             2,
             &[
-                Relation {
+                LiesOn {
                     parent: 0,
                     child: 1
                 },
-                Relation {
+                LiesOn {
                     parent: 1,
                     child: 0
                 }

@@ -6,19 +6,23 @@
 //! Cornell-layout data sets through `mtgrasp-data`. It is also the world in which the
 //! paper's robot experiments (cluttered, stacking, invisible-target scenes) can be replayed.
 //!
-//! Pipeline of one scene ([`scene::generate_scene`]):
-//! 1. choose a kind ([`SceneKind`]) and objects from the [`library`] (one procedural family
+//! The simulator's unit is a *pile* ([`pile`]): objects on a table, their world state and
+//! their exact labels, written as one sample of a data set. *Scene* means
+//! `mtgrasp_scene::Scene`, what the post-processing makes of a network's predictions.
+//!
+//! Pipeline of one pile ([`pile::generate_pile`]):
+//! 1. choose a kind ([`PileKind`]) and objects from the [`library`] (one procedural family
 //!    per VMRD class, built from convex primitives, with per-class sizes and textures);
 //! 2. drop them on the table and step [`world::PileWorld`] until at rest (bounded);
 //! 3. ray-cast an RGB-D [`render::Frame`] from a RealSense-like [`camera::Camera`]: depth,
 //!    instance ids, normals, shaded colour with sensor noise, depth holes;
 //! 4. label: visible-part boxes ([`labels::visibility`]), "lies on" relations from the
-//!    contact graph ([`labels::relations`]), top-down parallel-jaw grasps
+//!    contact graph ([`labels::relations`], [`labels::LiesOn`]), top-down parallel-jaw grasps
 //!    ([`grasp::sample_grasps`]);
-//! 5. keep the full world state ([`scene::SceneState`]) so the scene can be rendered or
+//! 5. keep the full world state ([`pile::PileState`]) so the pile can be rendered or
 //!    simulated again.
 //!
-//! [`output`] writes many scenes in parallel (rayon across scenes, each scene
+//! [`output`] writes many piles in parallel (rayon across piles, each pile
 //! single-threaded), byte-identical for a given seed on any thread count.
 //!
 //! Decisions the issue leaves open (the numbers are defaults; all are configurable):
@@ -38,13 +42,13 @@
 //!   positives per object from 48 candidates. See [`grasp`] for the exact checks.
 //!   Objects wider than the gripper in every direction (big towels, sheets of paper) get
 //!   no grasp: that is what the gripper can do.
-//! - Unsettled scenes or scenes that miss their kind are retried with a new draw up to
+//! - Unsettled piles or piles that miss their kind are retried with a new draw up to
 //!   4 times; the last try is kept and flagged in its JSON and in the summary.
-//! - Mixed scenes are cluttered / stacking / invisible with weights 0.4 / 0.4 / 0.2.
-//! - Classes: every VMRD class by default; [`SceneConfig::classes`] restricts the draw to a
+//! - Mixed piles are cluttered / stacking / invisible with weights 0.4 / 0.4 / 0.2.
+//! - Classes: every VMRD class by default; [`PileConfig::classes`] restricts the draw to a
 //!   subset (a smaller problem, e.g. for a quick demo), the data set still listing all 31
-//!   classes. Invisible (and mixed) scenes then need a cover and a hideable class in it.
-//! - Cornell output: single-object scenes of objects that fit the gripper, 4 images per
+//!   classes. Invisible (and mixed) piles then need a cover and a hideable class in it.
+//! - Cornell output: single-object piles of objects that fit the gripper, 4 images per
 //!   physical object (for object-wise splits), positives and 4 negatives per image
 //!   (`cneg`: rejected candidates that touch the object); a view with no kept grasp is
 //!   redrawn. Depth is stored as the Euclidean distance from the camera centre, like the
@@ -54,8 +58,8 @@
 //!   tilted up to 8 deg, random yaw.
 //!
 //! Speed (criterion `benches/synth.rs`, and `mtgrasp synth` prints scenes/s): about 35 ms
-//! to generate and 25 ms to encode and write one 640x480 scene on one core of the
-//! development machine; 2,000 mixed scenes take about a minute on 2 cores.
+//! to generate and 25 ms to encode and write one 640x480 pile on one core of the
+//! development machine; 2,000 mixed piles take about a minute on 2 cores.
 
 mod error;
 
@@ -64,10 +68,10 @@ pub mod grasp;
 pub mod labels;
 pub mod library;
 pub mod output;
+pub mod pile;
 pub mod placed;
 pub mod render;
 pub mod rng;
-pub mod scene;
 pub mod shapes;
 pub mod texture;
 pub mod world;
@@ -76,7 +80,5 @@ pub mod world;
 mod test_support;
 
 pub use error::SimError;
-pub use output::{SceneReport, Summary, SynthOptions, synthesize};
-pub use scene::{
-    GeneratedScene, SceneConfig, SceneKind, SceneState, class_indices, generate_scene,
-};
+pub use output::{PileReport, Summary, SynthOptions, synthesize};
+pub use pile::{GeneratedPile, PileConfig, PileKind, PileState, class_indices, generate_pile};

@@ -1,7 +1,7 @@
-//! Writing many scenes as a data set (VMRD or Cornell layout) through `mtgrasp-data`.
+//! Writing many piles as a data set (VMRD or Cornell layout) through `mtgrasp-data`.
 //!
-//! Scenes are generated and written in parallel (rayon, one scene per task); each scene's
-//! files depend only on `(seed, scene index)`, so the output is byte-identical for any
+//! Piles are generated and written in parallel (rayon, one pile per task); each pile's
+//! files depend only on `(seed, pile index)`, so the output is byte-identical for any
 //! thread count. Layout, with `ID` = `NNNNN` (VMRD) or `pcdNNNN` (Cornell), numbered from 1:
 //!
 //! - VMRD: `JPEGImages/ID.jpg`, `Depth/ID.png` (16-bit millimetres, 0 = no reading),
@@ -9,14 +9,14 @@
 //! - Cornell: `IDr.png`, `IDd.tiff` (float32 metres, Euclidean distance from the camera
 //!   centre as in the GG-CNN preprocessing of Cornell; 0 = no reading), `IDcpos.txt`,
 //!   `IDcneg.txt`, `objects.tsv`;
-//! - both: `World/ID.json`, the full [`SceneState`] (written last: its presence marks a
-//!   finished scene, which `resume` skips), and `synth.json` with the run's settings and
+//! - both: `World/ID.json`, the full [`PileState`] (written last: its presence marks a
+//!   finished pile, which `resume` skips), and `synth.json` with the run's settings and
 //!   summary.
 //!
 //! Every file is written atomically (`mtgrasp_data::atomic`).
 
 use crate::SimError;
-use crate::scene::{GeneratedScene, SceneConfig, SceneKind, SceneState, generate_scene};
+use crate::pile::{GeneratedPile, PileConfig, PileKind, PileState, generate_pile};
 use mtgrasp_data::image_io::RgbImage;
 use mtgrasp_data::vmrd::{self, ImageSet};
 use mtgrasp_data::{
@@ -32,43 +32,46 @@ use std::path::{Path, PathBuf};
 pub struct SynthOptions {
     /// Output layout.
     pub format: DatasetFormat,
-    /// Number of scenes.
-    pub scenes: u64,
+    /// Number of piles (stored as `scenes`, like [`SynthOptions::pile`], so that the
+    /// `synth.json` of earlier data sets still reads).
+    #[serde(rename = "scenes")]
+    pub piles: u64,
     /// Run seed.
     pub seed: u64,
-    /// How scenes are made.
-    pub scene: SceneConfig,
-    /// Share of scenes in the `test` image set (VMRD), decided per scene by a hash.
+    /// How piles are made (stored as `scene`).
+    #[serde(rename = "scene")]
+    pub pile: PileConfig,
+    /// Share of piles in the `test` image set (VMRD), decided per pile by a hash.
     pub test_fraction: f32,
-    /// Skip scenes whose `World/ID.json` already exists.
+    /// Skip piles whose `World/ID.json` already exists.
     pub resume: bool,
 }
 
 impl SynthOptions {
-    /// Checks the options (and that the format suits the scene kind).
+    /// Checks the options (and that the format suits the pile kind).
     pub fn validate(&self) -> Result<(), SimError> {
-        self.scene.validate()?;
-        if self.scenes == 0 {
-            return Err(SimError::invalid("nothing to do: 0 scenes"));
+        self.pile.validate()?;
+        if self.piles == 0 {
+            return Err(SimError::invalid("nothing to do: 0 piles"));
         }
-        if self.scenes > 9_999_999 {
-            return Err(SimError::invalid("at most 9,999,999 scenes per run"));
+        if self.piles > 9_999_999 {
+            return Err(SimError::invalid("at most 9,999,999 piles per run"));
         }
         if !(0.0..=1.0).contains(&self.test_fraction) {
             return Err(SimError::invalid("test fraction must be within 0..1"));
         }
-        if self.format == DatasetFormat::Cornell && self.scene.kind != SceneKind::Single {
+        if self.format == DatasetFormat::Cornell && self.pile.kind != PileKind::Single {
             return Err(SimError::invalid(format!(
-                "the Cornell layout holds single-object scenes (no object ids on grasps); \
-                 use --kind single, or write {} scenes as vmrd",
-                self.scene.kind
+                "the Cornell layout holds single-object piles (no object ids on grasps); \
+                 use --kind single, or write {} piles as vmrd",
+                self.pile.kind
             )));
         }
         Ok(())
     }
 }
 
-/// The sample id of scene `index` (0-based) in a layout.
+/// The sample id of pile `index` (0-based) in a layout.
 pub fn sample_id(format: DatasetFormat, index: u64) -> String {
     match format {
         DatasetFormat::Vmrd => format!("{:05}", index + 1),
@@ -81,15 +84,15 @@ pub fn world_path(root: &Path, id: &str) -> PathBuf {
     root.join("World").join(format!("{id}.json"))
 }
 
-/// What happened to one scene.
+/// What happened to one pile.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SceneReport {
-    /// Scene index (0-based).
+pub struct PileReport {
+    /// Pile index (0-based).
     pub index: u64,
     /// Sample id.
     pub id: String,
-    /// The scene's kind.
-    pub kind: SceneKind,
+    /// The pile's kind.
+    pub kind: PileKind,
     /// Whether it was found already written (resume) rather than made now.
     pub skipped: bool,
     /// Whether physics came to rest.
@@ -110,28 +113,29 @@ pub struct SceneReport {
     pub negatives: u32,
     /// Relations written (between annotated objects).
     pub relations: u32,
-    /// Whether the scene is in the test set.
+    /// Whether the pile is in the test set.
     pub test: bool,
-    /// The physical object (single-object scenes).
+    /// The physical object (single-object piles).
     pub object_key: Option<String>,
-    /// Class of the first object (single-object scenes: the object shown).
+    /// Class of the first object (single-object piles: the object shown).
     pub first_class: String,
 }
 
 /// Totals of a run.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
-    /// Scenes in the data set.
-    pub scenes: u64,
-    /// Scenes made now.
+    /// Piles in the data set (stored as `scenes`).
+    #[serde(rename = "scenes")]
+    pub piles: u64,
+    /// Piles made now.
     pub written: u64,
-    /// Scenes found already written.
+    /// Piles found already written.
     pub skipped: u64,
-    /// Scenes that needed more than one try.
+    /// Piles that needed more than one try.
     pub retried: u64,
-    /// Scenes that did not settle even on their last try (flagged in their JSON).
+    /// Piles that did not settle even on their last try (flagged in their JSON).
     pub unsettled: u64,
-    /// Scenes that do not meet their kind even on their last try (flagged).
+    /// Piles that do not meet their kind even on their last try (flagged).
     pub kind_missed: u64,
     /// Objects in all worlds.
     pub objects: u64,
@@ -145,15 +149,15 @@ pub struct Summary {
     pub negatives: u64,
     /// Relations.
     pub relations: u64,
-    /// Scenes per kind.
+    /// Piles per kind.
     pub kinds: BTreeMap<String, u64>,
-    /// Scenes in the test set.
+    /// Piles in the test set.
     pub test: u64,
 }
 
 impl Summary {
-    fn add(&mut self, r: &SceneReport) {
-        self.scenes += 1;
+    fn add(&mut self, r: &PileReport) {
+        self.piles += 1;
         if r.skipped {
             self.skipped += 1;
         } else {
@@ -173,16 +177,16 @@ impl Summary {
     }
 }
 
-/// Whether scene `index` belongs to the test set (a hash, so that resuming or extending a
-/// run keeps every scene's set).
+/// Whether pile `index` belongs to the test set (a hash, so that resuming or extending a
+/// run keeps every pile's set).
 pub fn is_test(seed: u64, index: u64, fraction: f32) -> bool {
     let h = crate::rng::hash_words(&[seed, index, 0x7E57]);
     ((h >> 40) as f32 / (1u64 << 24) as f32) < fraction
 }
 
-/// The labelled sample of a scene in a layout (paths as written under `root`).
+/// The labelled sample of a pile in a layout (paths as written under `root`).
 pub fn to_sample(
-    g: &GeneratedScene,
+    g: &GeneratedPile,
     format: DatasetFormat,
     root: &Path,
     id: &str,
@@ -203,7 +207,7 @@ pub fn to_sample(
                 let (true, Some(bbox)) = (obj.visibility.annotated, obj.visibility.bbox) else {
                     continue;
                 };
-                let rel_ids = |f: &dyn Fn(&crate::labels::Relation) -> Option<usize>| {
+                let rel_ids = |f: &dyn Fn(&crate::labels::LiesOn) -> Option<usize>| {
                     let mut v: Vec<u32> = s
                         .relations
                         .iter()
@@ -266,7 +270,7 @@ pub fn to_sample(
 
 /// The sensor depth as the layout stores it: z-depth (VMRD) or Euclidean distance from
 /// the camera centre (Cornell), metres, 0 where there is no reading.
-fn layout_depth(g: &GeneratedScene, format: DatasetFormat) -> Result<DepthImage, SimError> {
+fn layout_depth(g: &GeneratedPile, format: DatasetFormat) -> Result<DepthImage, SimError> {
     let f = &g.frame;
     let mut data = f.sensor_depth.clone();
     if format == DatasetFormat::Cornell {
@@ -285,21 +289,15 @@ fn layout_depth(g: &GeneratedScene, format: DatasetFormat) -> Result<DepthImage,
         .ok_or_else(|| SimError::invalid("depth image has the wrong size"))
 }
 
-/// Writes one generated scene's files (world JSON last) and reports it.
-pub fn write_scene(
-    g: &GeneratedScene,
+/// Writes one generated pile's files (world JSON last) and reports it.
+pub fn write_pile(
+    g: &GeneratedPile,
     opts: &SynthOptions,
     root: &Path,
-) -> Result<SceneReport, SimError> {
+) -> Result<PileReport, SimError> {
     let s = &g.state;
-    let id = sample_id(opts.format, s.scene_index);
-    let sample = to_sample(
-        g,
-        opts.format,
-        root,
-        &id,
-        opts.scene.grasps.gripper.jaw_size,
-    )?;
+    let id = sample_id(opts.format, s.pile_index);
+    let sample = to_sample(g, opts.format, root, &id, opts.pile.grasps.gripper.jaw_size)?;
     let rgb = RgbImage::from_raw(g.frame.width, g.frame.height, g.frame.rgb.clone())
         .ok_or_else(|| SimError::invalid("colour image has the wrong size"))?;
     let depth = layout_depth(g, opts.format)?;
@@ -311,21 +309,21 @@ pub fn write_scene(
         }
         DatasetFormat::Cornell => cornell::write_sample(root, &sample, Some(&rgb), Some(&depth))?,
     }
-    let json = serde_json::to_vec(s).map_err(|e| SimError::invalid(format!("scene JSON: {e}")))?;
+    let json = serde_json::to_vec(s).map_err(|e| SimError::invalid(format!("pile JSON: {e}")))?;
     atomic::write_atomic_bytes(&world_path(root, &id), &json)?;
     Ok(report_of(s, &sample, &id, opts, false))
 }
 
 fn report_of(
-    s: &SceneState,
+    s: &PileState,
     sample: &Sample,
     id: &str,
     opts: &SynthOptions,
     skipped: bool,
-) -> SceneReport {
+) -> PileReport {
     let relations = sample.objects.iter().map(|o| o.children.len() as u32).sum();
-    SceneReport {
-        index: s.scene_index,
+    PileReport {
+        index: s.pile_index,
         id: id.to_string(),
         kind: s.kind,
         skipped,
@@ -338,7 +336,7 @@ fn report_of(
         grasps: sample.positive_grasps().count() as u32,
         negatives: sample.grasps.iter().filter(|g| !g.positive).count() as u32,
         relations,
-        test: is_test(opts.seed, s.scene_index, opts.test_fraction),
+        test: is_test(opts.seed, s.pile_index, opts.test_fraction),
         object_key: s.object_key.clone(),
         first_class: s
             .objects
@@ -348,31 +346,31 @@ fn report_of(
     }
 }
 
-/// Reads back a finished scene for `resume`: its world state and the sample it wrote.
+/// Reads back a finished pile for `resume`: its world state and the sample it wrote.
 fn read_finished(
     opts: &SynthOptions,
     root: &Path,
     index: u64,
-) -> Result<Option<SceneReport>, SimError> {
+) -> Result<Option<PileReport>, SimError> {
     let id = sample_id(opts.format, index);
     let path = world_path(root, &id);
     if !path.is_file() {
         return Ok(None);
     }
-    let text = std::fs::read(&path).map_err(|e| SimError::SceneFile {
+    let text = std::fs::read(&path).map_err(|e| SimError::StoredFile {
         path: path.clone(),
         message: e.to_string(),
     })?;
-    let state: SceneState = serde_json::from_slice(&text).map_err(|e| SimError::SceneFile {
+    let state: PileState = serde_json::from_slice(&text).map_err(|e| SimError::StoredFile {
         path: path.clone(),
-        message: format!("not a scene file: {e}"),
+        message: format!("not the world file of a pile: {e}"),
     })?;
-    if state.seed != opts.seed || state.scene_index != index {
-        return Err(SimError::SceneFile {
+    if state.seed != opts.seed || state.pile_index != index {
+        return Err(SimError::StoredFile {
             path,
             message: format!(
-                "written by another run (seed {}, scene {}); resume needs the same seed",
-                state.seed, state.scene_index
+                "written by another run (seed {}, pile {}); resume needs the same seed",
+                state.seed, state.pile_index
             ),
         });
     }
@@ -382,7 +380,7 @@ fn read_finished(
         state.camera.intrinsics.width,
         state.camera.intrinsics.height,
     );
-    let g = GeneratedScene {
+    let g = GeneratedPile {
         frame: crate::render::Frame {
             width: frame_size.0,
             height: frame_size.1,
@@ -401,15 +399,15 @@ fn read_finished(
         opts.format,
         root,
         &id,
-        opts.scene.grasps.gripper.jaw_size,
+        opts.pile.grasps.gripper.jaw_size,
     )?;
     Ok(Some(report_of(&g.state, &sample, &id, opts, true)))
 }
 
 /// For `resume`: refuses a folder whose `synth.json` (written when a run completes) records
-/// another layout or other scene settings than `opts`, since the scenes already there would
+/// another layout or other pile settings than `opts`, since the piles already there would
 /// be kept as they are (a folder without `synth.json`, an interrupted first run, is only
-/// checked scene by scene for its seed). The number of scenes may differ: that is how a
+/// checked pile by pile for its seed). The number of piles may differ: that is how a
 /// data set is extended.
 fn check_resume_settings(opts: &SynthOptions, root: &Path) -> Result<(), SimError> {
     #[derive(Deserialize)]
@@ -419,13 +417,14 @@ fn check_resume_settings(opts: &SynthOptions, root: &Path) -> Result<(), SimErro
     #[derive(Deserialize)]
     struct StoredOptions {
         format: DatasetFormat,
-        scene: SceneConfig,
+        #[serde(rename = "scene")]
+        pile: PileConfig,
     }
     let path = root.join("synth.json");
     if !path.is_file() {
         return Ok(());
     }
-    let bad = |message: String| SimError::SceneFile {
+    let bad = |message: String| SimError::StoredFile {
         path: path.clone(),
         message,
     };
@@ -436,7 +435,7 @@ fn check_resume_settings(opts: &SynthOptions, root: &Path) -> Result<(), SimErro
              made by this version with the same settings"
         ))
     })?;
-    let (was, now) = (&stored.options.scene, &opts.scene);
+    let (was, now) = (&stored.options.pile, &opts.pile);
     let mut differ = Vec::new();
     if stored.options.format != opts.format {
         differ.push(format!(
@@ -453,7 +452,7 @@ fn check_resume_settings(opts: &SynthOptions, root: &Path) -> Result<(), SimErro
             was.objects.0, was.objects.1, now.objects.0, now.objects.1
         ));
     }
-    let size = |c: &SceneConfig| (c.camera.intrinsics.width, c.camera.intrinsics.height);
+    let size = |c: &PileConfig| (c.camera.intrinsics.width, c.camera.intrinsics.height);
     if size(was) != size(now) {
         differ.push(format!(
             "image size {}x{} (now {}x{})",
@@ -464,7 +463,7 @@ fn check_resume_settings(opts: &SynthOptions, root: &Path) -> Result<(), SimErro
         ));
     }
     if was.classes != now.classes {
-        let names = |c: &SceneConfig| match &c.classes {
+        let names = |c: &PileConfig| match &c.classes {
             None => "all".to_string(),
             Some(l) => l
                 .iter()
@@ -475,25 +474,25 @@ fn check_resume_settings(opts: &SynthOptions, root: &Path) -> Result<(), SimErro
         differ.push(format!("classes {} (now {})", names(was), names(now)));
     }
     if differ.is_empty() && was != now {
-        differ.push("other scene settings".into());
+        differ.push("other pile settings".into());
     }
     if differ.is_empty() {
         return Ok(());
     }
     Err(bad(format!(
-        "the scenes in this folder were made with {}; resume needs the same settings (or \
+        "the piles in this folder were made with {}; resume needs the same settings (or \
          write to another folder)",
         differ.join(", ")
     )))
 }
 
 /// Generates and writes a whole data set under `root`, calling `progress` after each
-/// scene (from worker threads). `threads`: size of the worker pool (`None`: one per CPU).
+/// pile (from worker threads). `threads`: size of the worker pool (`None`: one per CPU).
 pub fn synthesize(
     opts: &SynthOptions,
     root: &Path,
     threads: Option<usize>,
-    progress: &(dyn Fn(&SceneReport) + Sync),
+    progress: &(dyn Fn(&PileReport) + Sync),
 ) -> Result<Summary, SimError> {
     opts.validate()?;
     if opts.resume {
@@ -511,8 +510,8 @@ pub fn synthesize(
     let pool = builder
         .build()
         .map_err(|e| SimError::invalid(format!("cannot start worker threads: {e}")))?;
-    let reports: Vec<SceneReport> = pool.install(|| {
-        (0..opts.scenes)
+    let reports: Vec<PileReport> = pool.install(|| {
+        (0..opts.piles)
             .into_par_iter()
             .map(|index| {
                 let r = match opts
@@ -522,8 +521,8 @@ pub fn synthesize(
                 {
                     Some(Some(r)) => r,
                     _ => {
-                        let g = generate_scene(&opts.scene, opts.seed, index)?;
-                        write_scene(&g, opts, root)?
+                        let g = generate_pile(&opts.pile, opts.seed, index)?;
+                        write_pile(&g, opts, root)?
                     }
                 };
                 progress(&r);
@@ -583,21 +582,21 @@ mod tests {
     use crate::camera::Intrinsics;
     use mtgrasp_data::Dataset;
 
-    fn options(format: DatasetFormat, kind: SceneKind, scenes: u64) -> SynthOptions {
-        let mut scene = SceneConfig {
+    fn options(format: DatasetFormat, kind: PileKind, piles: u64) -> SynthOptions {
+        let mut pile = PileConfig {
             kind,
-            ..SceneConfig::default()
+            ..PileConfig::default()
         };
-        scene.camera.intrinsics = Intrinsics::realsense_d435(160, 120);
-        scene.labels.min_visible_pixels = 8;
+        pile.camera.intrinsics = Intrinsics::realsense_d435(160, 120);
+        pile.labels.min_visible_pixels = 8;
         if format == DatasetFormat::Cornell {
-            scene.grasps.negatives_per_object = 3;
+            pile.grasps.negatives_per_object = 3;
         }
         SynthOptions {
             format,
-            scenes,
+            piles,
             seed: 5,
-            scene,
+            pile,
             test_fraction: 0.3,
             resume: false,
         }
@@ -606,9 +605,9 @@ mod tests {
     #[test]
     fn vmrd_round_trip_through_the_reader() {
         let dir = tempfile::tempdir().unwrap();
-        let opts = options(DatasetFormat::Vmrd, SceneKind::Mixed, 6);
+        let opts = options(DatasetFormat::Vmrd, PileKind::Mixed, 6);
         let summary = synthesize(&opts, dir.path(), Some(2), &|_| {}).unwrap();
-        assert_eq!(summary.scenes, 6);
+        assert_eq!(summary.piles, 6);
         let ds = Dataset::load(dir.path()).unwrap();
         assert_eq!(ds.samples.len(), 6);
         let test = vmrd::read_image_set(dir.path(), "test").unwrap();
@@ -617,14 +616,14 @@ mod tests {
         assert_eq!(test.len() as u64, summary.test);
         let mut grasps = 0;
         for (i, read) in ds.samples.iter().enumerate() {
-            let g = generate_scene(&opts.scene, opts.seed, i as u64).unwrap();
+            let g = generate_pile(&opts.pile, opts.seed, i as u64).unwrap();
             let id = sample_id(opts.format, i as u64);
             let made = to_sample(
                 &g,
                 opts.format,
                 dir.path(),
                 &id,
-                opts.scene.grasps.gripper.jaw_size,
+                opts.pile.grasps.gripper.jaw_size,
             )
             .unwrap();
             assert_eq!(read.id, made.id);
@@ -659,7 +658,7 @@ mod tests {
     #[test]
     fn cornell_round_trip_through_the_reader() {
         let dir = tempfile::tempdir().unwrap();
-        let opts = options(DatasetFormat::Cornell, SceneKind::Single, 5);
+        let opts = options(DatasetFormat::Cornell, PileKind::Single, 5);
         let summary = synthesize(&opts, dir.path(), Some(1), &|_| {}).unwrap();
         let ds = Dataset::load(dir.path()).unwrap();
         assert_eq!(ds.samples.len(), 5);
@@ -685,11 +684,11 @@ mod tests {
     }
 
     #[test]
-    fn cornell_needs_single_scenes_and_resume_checks_the_seed() {
-        let opts = options(DatasetFormat::Cornell, SceneKind::Stacking, 2);
+    fn cornell_needs_single_piles_and_resume_checks_the_seed() {
+        let opts = options(DatasetFormat::Cornell, PileKind::Stacking, 2);
         assert!(opts.validate().is_err());
         let dir = tempfile::tempdir().unwrap();
-        let opts = options(DatasetFormat::Vmrd, SceneKind::Cluttered, 2);
+        let opts = options(DatasetFormat::Vmrd, PileKind::Cluttered, 2);
         synthesize(&opts, dir.path(), Some(1), &|_| {}).unwrap();
         let other = SynthOptions {
             seed: 6,
@@ -701,20 +700,20 @@ mod tests {
     }
 
     #[test]
-    fn resume_refuses_other_scene_settings() {
+    fn resume_refuses_other_pile_settings() {
         let dir = tempfile::tempdir().unwrap();
-        let opts = options(DatasetFormat::Vmrd, SceneKind::Cluttered, 2);
+        let opts = options(DatasetFormat::Vmrd, PileKind::Cluttered, 2);
         synthesize(&opts, dir.path(), Some(1), &|_| {}).unwrap();
-        // Same settings, more scenes: extends the set.
+        // Same settings, more piles: extends the set.
         let more = SynthOptions {
-            scenes: 3,
+            piles: 3,
             resume: true,
             ..opts.clone()
         };
         let summary = synthesize(&more, dir.path(), Some(1), &|_| {}).unwrap();
         assert_eq!((summary.written, summary.skipped), (1, 2));
         let mut other = more.clone();
-        other.scene.classes = Some(crate::class_indices(&["apple", "cup"]).unwrap());
+        other.pile.classes = Some(crate::class_indices(&["apple", "cup"]).unwrap());
         let err = synthesize(&other, dir.path(), Some(1), &|_| {})
             .unwrap_err()
             .to_string();
@@ -723,8 +722,8 @@ mod tests {
             "{err}"
         );
         let mut other = more.clone();
-        other.scene.camera.intrinsics = Intrinsics::realsense_d435(320, 240);
-        other.scene.objects = (2, 3);
+        other.pile.camera.intrinsics = Intrinsics::realsense_d435(320, 240);
+        other.pile.objects = (2, 3);
         let err = synthesize(&other, dir.path(), Some(1), &|_| {})
             .unwrap_err()
             .to_string();
@@ -733,11 +732,11 @@ mod tests {
             "{err}"
         );
         let mut other = more;
-        other.scene.sensor.rgb_noise *= 2.0;
+        other.pile.sensor.rgb_noise *= 2.0;
         let err = synthesize(&other, dir.path(), Some(1), &|_| {})
             .unwrap_err()
             .to_string();
-        assert!(err.contains("other scene settings"), "{err}");
+        assert!(err.contains("other pile settings"), "{err}");
     }
 
     #[test]

@@ -1,4 +1,4 @@
-//! A settled scene's parts in world coordinates, ready for rendering and queries.
+//! A settled pile's parts in world coordinates, ready for rendering and queries.
 
 use crate::SimError;
 use crate::library::ObjectModel;
@@ -8,7 +8,7 @@ use rapier3d::parry::shape::SharedShape;
 
 /// One convex part of one object, placed in the world.
 pub struct PlacedPart {
-    /// Index of the object in the scene.
+    /// Index of the object in the pile.
     pub object: usize,
     /// The analytic solid (part frame).
     pub solid: Solid,
@@ -43,19 +43,19 @@ impl PlacedPart {
     }
 }
 
-/// All parts of a scene's objects at their poses.
-pub struct PlacedScene<'a> {
+/// All parts of a pile's objects at their poses.
+pub struct PlacedPile<'a> {
     /// The objects.
     pub models: &'a [ObjectModel],
     /// Object-to-world poses.
     pub poses: Vec<Pose3>,
     /// Parts of all objects, grouped by object in order.
     pub parts: Vec<PlacedPart>,
-    /// For each object, the range of its parts in [`PlacedScene::parts`].
+    /// For each object, the range of its parts in [`PlacedPile::parts`].
     pub part_ranges: Vec<std::ops::Range<usize>>,
 }
 
-impl<'a> PlacedScene<'a> {
+impl<'a> PlacedPile<'a> {
     /// Places every part of every model.
     pub fn new(models: &'a [ObjectModel], poses: &[Pose3]) -> Result<Self, SimError> {
         if models.len() != poses.len() {

@@ -2,13 +2,13 @@
 //!
 //! Each part's world bounding box is projected to the image and rays are cast only inside
 //! that screen rectangle (a z-buffer keeps the nearest hit); every other pixel sees the
-//! table, solved analytically as a plane hit. Per-scene work is single-threaded (scenes
+//! table, solved analytically as a plane hit. Per-pile work is single-threaded (piles
 //! are rendered in parallel by the caller) and nothing is allocated per ray. All noise is
-//! a hash of `(seed, scene, pixel)`, so the image does not depend on the thread count.
+//! a hash of `(seed, pile, pixel)`, so the image does not depend on the thread count.
 
 use crate::SimError;
 use crate::camera::Camera;
-use crate::placed::PlacedScene;
+use crate::placed::PlacedPile;
 use crate::rng::PixelNoise;
 use crate::texture::{Rgb, TableLook};
 use rand::RngExt;
@@ -16,10 +16,10 @@ use rand_chacha::ChaCha8Rng;
 use rapier3d::math::Vec3;
 use serde::{Deserialize, Serialize};
 
-/// The light of one scene: a directional light plus ambient light.
+/// The light of one pile: a directional light plus ambient light.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Lighting {
-    /// Unit vector from the scene towards the light (world frame).
+    /// Unit vector from the pile towards the light (world frame).
     pub direction: [f32; 3],
     /// Strength of the directional light.
     pub intensity: f32,
@@ -196,8 +196,8 @@ impl IntPow for f32 {
     }
 }
 
-/// Renders a placed scene.
-pub fn render(scene: &PlacedScene, input: &RenderInput) -> Frame {
+/// Renders a placed pile.
+pub fn render(pile: &PlacedPile, input: &RenderInput) -> Frame {
     let cam = input.camera;
     let k = cam.intrinsics;
     let (w, h) = (k.width as usize, k.height as usize);
@@ -207,10 +207,10 @@ pub fn render(scene: &PlacedScene, input: &RenderInput) -> Frame {
     let mut zbuf = vec![f32::INFINITY; n];
     let mut owner = vec![NO_PART; n];
     let mut stamp = vec![u16::MAX; n];
-    let mut footprint = vec![0u32; scene.models.len()];
+    let mut footprint = vec![0u32; pile.models.len()];
 
     // Pass 1: cast rays inside each part's screen rectangle.
-    for (pi, part) in scene.parts.iter().enumerate() {
+    for (pi, part) in pile.parts.iter().enumerate() {
         let Some((x0, y0, x1, y1)) = screen_rect(cam, part.aabb) else {
             continue;
         };
@@ -245,11 +245,11 @@ pub fn render(scene: &PlacedScene, input: &RenderInput) -> Frame {
     let mut rgb = vec![0u8; n * 3];
     let mut normals = vec![[0.0f32, 0.0, 1.0]; n];
     let mut instance = vec![TABLE; n];
-    let mut visible = vec![0u32; scene.models.len()];
+    let mut visible = vec![0u32; pile.models.len()];
     let mut dropout_p = vec![0.0f32; n];
     let inv_half_diag2 = 4.0 / (w as f32 * w as f32 + h as f32 * h as f32);
     let (table_spec, table_shin) = input.table.specular();
-    let shadows = ShadowCaster::new(scene, light);
+    let shadows = ShadowCaster::new(pile, light);
     for y in 0..h {
         let row_dir = pix.y_axis * y as f32 + pix.z_axis;
         let dy2 = (y as f32 - k.cy).powi(2);
@@ -271,12 +271,12 @@ pub fn render(scene: &PlacedScene, input: &RenderInput) -> Frame {
                     table_shin,
                 )
             } else {
-                let part = &scene.parts[owner[i] as usize];
+                let part = &pile.parts[owner[i] as usize];
                 let lo = part.to_local(centre);
                 let ld = part.inv_rot * d;
                 let lp = lo + ld * zbuf[i];
                 let ln = part.solid.normal_at(lp);
-                let model = &scene.models[part.object];
+                let model = &pile.models[part.object];
                 let mat = &model.materials[part.material as usize];
                 instance[i] = part.object as u16 + 1;
                 visible[part.object] += 1;
@@ -325,7 +325,7 @@ pub fn render(scene: &PlacedScene, input: &RenderInput) -> Frame {
 /// Hard shadows of a directional light: which parts could block the light to a point,
 /// found by projecting each part's bounding box along the light onto the table plane.
 struct ShadowCaster<'a> {
-    scene: &'a PlacedScene<'a>,
+    pile: &'a PlacedPile<'a>,
     light: Vec3,
     /// Per part: its box's shadow on `z = 0` and its top.
     parts: Vec<ShadowBox>,
@@ -370,11 +370,11 @@ impl ShadowBox {
 }
 
 impl<'a> ShadowCaster<'a> {
-    fn new(scene: &'a PlacedScene<'a>, light: Vec3) -> Self {
-        let mut parts = Vec::with_capacity(scene.parts.len());
+    fn new(pile: &'a PlacedPile<'a>, light: Vec3) -> Self {
+        let mut parts = Vec::with_capacity(pile.parts.len());
         if light.z > 0.05 {
             // (With grazing light there are no shadows rather than endless ones.)
-            for p in &scene.parts {
+            for p in &pile.parts {
                 let (lo, hi) = p.aabb;
                 let mut b = ShadowBox {
                     top: hi.z,
@@ -396,8 +396,7 @@ impl<'a> ShadowCaster<'a> {
         let objects: Vec<ShadowBox> = if parts.is_empty() {
             Vec::new()
         } else {
-            scene
-                .part_ranges
+            pile.part_ranges
                 .iter()
                 .map(|r| {
                     parts[r.clone()]
@@ -408,7 +407,7 @@ impl<'a> ShadowCaster<'a> {
         };
         let all = objects.iter().fold(ShadowBox::EMPTY, |a, b| a.union(*b));
         Self {
-            scene,
+            pile,
             light,
             parts,
             objects,
@@ -428,11 +427,11 @@ impl<'a> ShadowCaster<'a> {
             if !ob.may_block(q, p.z) {
                 continue;
             }
-            for k in self.scene.part_ranges[o].clone() {
+            for k in self.pile.part_ranges[o].clone() {
                 if !self.parts[k].may_block(q, p.z) {
                     continue;
                 }
-                let part = &self.scene.parts[k];
+                let part = &self.pile.parts[k];
                 let lo = part.to_local(p);
                 if part
                     .solid
@@ -449,9 +448,9 @@ impl<'a> ShadowCaster<'a> {
 
 /// How many pixels see object `object` first: the same rays as [`render`], cast only
 /// inside that object's screen rectangle (a cheap visibility test before a full render).
-pub fn visible_pixel_count(scene: &PlacedScene, cam: &Camera, object: usize) -> u32 {
+pub fn visible_pixel_count(pile: &PlacedPile, cam: &Camera, object: usize) -> u32 {
     let mut rect: Option<(usize, usize, usize, usize)> = None;
-    for p in scene.object_parts(object) {
+    for p in pile.object_parts(object) {
         if let Some(r) = screen_rect(cam, p.aabb) {
             rect = Some(match rect {
                 None => r,
@@ -465,7 +464,7 @@ pub fn visible_pixel_count(scene: &PlacedScene, cam: &Camera, object: usize) -> 
     let centre = cam.centre();
     let pix = cam.pixel_to_world_dir();
     // Only parts whose own rectangle overlaps the object's can hide it.
-    let parts: Vec<_> = scene
+    let parts: Vec<_> = pile
         .parts
         .iter()
         .filter(|p| {
@@ -626,7 +625,7 @@ mod tests {
             Vec3::ZERO,
             0.0,
         );
-        let scene = PlacedScene::new(models, poses).unwrap();
+        let pile = PlacedPile::new(models, poses).unwrap();
         let light = Lighting {
             direction: [0.3, 0.2, 0.93],
             intensity: 0.7,
@@ -645,7 +644,7 @@ mod tests {
             rgb_noise: PixelNoise::new(1, 2, 0, 1),
             depth_noise: PixelNoise::new(1, 2, 0, 2),
         };
-        (render(&scene, &input), cam)
+        (render(&pile, &input), cam)
     }
 
     #[test]
@@ -676,9 +675,9 @@ mod tests {
         assert_eq!(f.visible_pixels[1], f.footprint_pixels[1]);
         assert!(f.visible_pixels[0] < f.footprint_pixels[0]);
         assert!(f.visible_fraction(0) > 0.7 && f.visible_fraction(0) < 0.95);
-        let scene = PlacedScene::new(&models, &poses).unwrap();
+        let pile = PlacedPile::new(&models, &poses).unwrap();
         for o in 0..2 {
-            assert_eq!(visible_pixel_count(&scene, &cam, o), f.visible_pixels[o]);
+            assert_eq!(visible_pixel_count(&pile, &cam, o), f.visible_pixels[o]);
         }
         // The small box's projected size: 0.04 m at 0.44 m with fx = 153.75 px.
         let row: Vec<_> = (0..w)

@@ -1,8 +1,8 @@
-//! Reproducible randomness: one ChaCha8 stream per scene, hashed noise per pixel.
+//! Reproducible randomness: one ChaCha8 stream per pile, hashed noise per pixel.
 //!
-//! Nothing here depends on the order in which scenes or pixels are visited, so the output is
-//! the same on any number of threads: a scene's generator is seeded from `(seed, scene,
-//! attempt)` only, and per-pixel noise is a pure hash of `(seed, scene, pixel, stream)`.
+//! Nothing here depends on the order in which piles or pixels are visited, so the output is
+//! the same on any number of threads: a pile's generator is seeded from `(seed, pile,
+//! attempt)` only, and per-pixel noise is a pure hash of `(seed, pile, pixel, stream)`.
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -26,13 +26,13 @@ pub fn hash_words(words: &[u64]) -> u64 {
     h
 }
 
-/// The generator of one attempt at one scene. `purpose` separates independent streams of
-/// the same scene (e.g. the object models of a Cornell object and its pose).
-pub fn scene_rng(seed: u64, scene: u64, attempt: u32, purpose: u64) -> ChaCha8Rng {
-    ChaCha8Rng::seed_from_u64(hash_words(&[seed, scene, attempt as u64, purpose]))
+/// The generator of one attempt at one pile. `purpose` separates independent streams of
+/// the same pile (e.g. the object models of a Cornell object and its pose).
+pub fn pile_rng(seed: u64, pile: u64, attempt: u32, purpose: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(hash_words(&[seed, pile, attempt as u64, purpose]))
 }
 
-/// Per-pixel noise source for one rendered scene: a pure function of the pixel, so that
+/// Per-pixel noise source for one rendered pile: a pure function of the pixel, so that
 /// parallel or reordered loops give the same image.
 #[derive(Debug, Clone, Copy)]
 pub struct PixelNoise {
@@ -40,10 +40,10 @@ pub struct PixelNoise {
 }
 
 impl PixelNoise {
-    /// Noise for scene `scene` of a run with seed `seed`, stream `stream` (RGB, depth, ...).
-    pub fn new(seed: u64, scene: u64, attempt: u32, stream: u64) -> Self {
+    /// Noise for pile `pile` of a run with seed `seed`, stream `stream` (RGB, depth, ...).
+    pub fn new(seed: u64, pile: u64, attempt: u32, stream: u64) -> Self {
         Self {
-            key: hash_words(&[seed, scene, attempt as u64, stream, 0x5EED]),
+            key: hash_words(&[seed, pile, attempt as u64, stream, 0x5EED]),
         }
     }
 
@@ -163,11 +163,11 @@ mod tests {
     use rand::RngExt;
 
     #[test]
-    fn scene_streams_are_reproducible_and_distinct() {
-        let a: u64 = scene_rng(1, 7, 0, 0).random();
-        let b: u64 = scene_rng(1, 7, 0, 0).random();
-        let c: u64 = scene_rng(1, 8, 0, 0).random();
-        let d: u64 = scene_rng(1, 7, 1, 0).random();
+    fn pile_streams_are_reproducible_and_distinct() {
+        let a: u64 = pile_rng(1, 7, 0, 0).random();
+        let b: u64 = pile_rng(1, 7, 0, 0).random();
+        let c: u64 = pile_rng(1, 8, 0, 0).random();
+        let d: u64 = pile_rng(1, 7, 1, 0).random();
         assert_eq!(a, b);
         assert_ne!(a, c);
         assert_ne!(a, d);

@@ -250,7 +250,11 @@ impl Pattern {
                     base
                 }
             }
-            Pattern::Print { colours, block, ink } => {
+            Pattern::Print {
+                colours,
+                block,
+                ink,
+            } => {
                 if colours.is_empty() {
                     return base;
                 }
@@ -321,7 +325,11 @@ impl Pattern {
                 let ring = ((p.y * frequency + warp * 4.0).sin() * 0.5 + 0.5).powi(3);
                 mix(base, *colour, ring * 0.7)
             }
-            Pattern::Rim { colour, axis, inner } => {
+            Pattern::Rim {
+                colour,
+                axis,
+                inner,
+            } => {
                 let (u, v) = other_axes(p, *axis);
                 if u * u + v * v > inner * inner {
                     *colour

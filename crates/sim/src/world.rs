@@ -18,13 +18,13 @@ use serde::{Deserialize, Serialize};
 pub struct PhysicsConfig {
     /// Time step, seconds.
     pub dt: f32,
-    /// Most steps before a scene counts as "did not settle".
+    /// Most steps before a pile counts as "did not settle".
     pub max_steps: u32,
     /// A body is at rest below this speed, m/s.
     pub rest_linear_speed: f32,
     /// ... and below this angular speed, rad/s.
     pub rest_angular_speed: f32,
-    /// Consecutive steps every body must be at rest for the scene to count as settled.
+    /// Consecutive steps every body must be at rest for the pile to count as settled.
     pub rest_steps: u32,
     /// Velocity solver iterations per step.
     pub solver_iterations: usize,
@@ -219,11 +219,11 @@ impl PileWorld {
 mod tests {
     use super::*;
     use crate::library::generate;
-    use crate::rng::scene_rng;
+    use crate::rng::pile_rng;
 
     #[test]
     fn a_dropped_box_comes_to_rest_on_the_table() {
-        let model = generate(0, &mut scene_rng(1, 0, 0, 0)).unwrap();
+        let model = generate(0, &mut pile_rng(1, 0, 0, 0)).unwrap();
         let (lo, _) = model.local_aabb();
         let start = Pose3::from_translation(Vec3::new(0.0, 0.0, -lo.z + 0.03));
         let mut w = PileWorld::new(
@@ -244,7 +244,7 @@ mod tests {
     #[test]
     fn settling_is_deterministic() {
         let models: Vec<_> = (0..4)
-            .map(|i| generate(i * 7 % 31, &mut scene_rng(2, i as u64, 0, 0)).unwrap())
+            .map(|i| generate(i * 7 % 31, &mut pile_rng(2, i as u64, 0, 0)).unwrap())
             .collect();
         let poses: Vec<_> = (0..4)
             .map(|i| {

@@ -7,7 +7,7 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use mtgrasp_data::DatasetFormat;
 use mtgrasp_sim::camera::Intrinsics;
-use mtgrasp_sim::{SceneConfig, SceneKind, SynthOptions, class_indices, synthesize};
+use mtgrasp_sim::{PileConfig, PileKind, SynthOptions, class_indices, synthesize};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -19,13 +19,13 @@ pub struct SynthArgs {
     /// objects, grasp rectangles).
     #[arg(value_enum)]
     pub format: FormatArg,
-    /// Number of scenes.
+    /// Number of scenes (simulated piles).
     #[arg(long)]
     pub scenes: u64,
-    /// Scene kind: cluttered, stacking, invisible, single, or mixed (cluttered / stacking
-    /// / invisible drawn per scene). Default: mixed for vmrd, single for cornell.
+    /// Pile kind: cluttered, stacking, invisible, single, or mixed (cluttered / stacking
+    /// / invisible drawn per pile). Default: mixed for vmrd, single for cornell.
     #[arg(long, value_parser = parse_kind)]
-    pub kind: Option<SceneKind>,
+    pub kind: Option<PileKind>,
     /// Run seed: the same seed gives byte-identical output on any thread count.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -72,7 +72,7 @@ pub struct SynthArgs {
     pub quiet: bool,
 }
 
-fn parse_kind(s: &str) -> Result<SceneKind, String> {
+fn parse_kind(s: &str) -> Result<PileKind, String> {
     s.parse()
 }
 
@@ -106,8 +106,8 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
 pub fn run(a: SynthArgs) -> anyhow::Result<ExitCode> {
     let format: DatasetFormat = a.format.into();
     let kind = a.kind.unwrap_or(match format {
-        DatasetFormat::Vmrd => SceneKind::Mixed,
-        DatasetFormat::Cornell => SceneKind::Single,
+        DatasetFormat::Vmrd => PileKind::Mixed,
+        DatasetFormat::Cornell => PileKind::Single,
     });
     let classes = match &a.classes {
         Some(list) => {
@@ -116,25 +116,25 @@ pub fn run(a: SynthArgs) -> anyhow::Result<ExitCode> {
         }
         None => None,
     };
-    let mut scene = SceneConfig {
+    let mut pile = PileConfig {
         kind,
         objects: a.objects,
         max_attempts: a.attempts,
         classes,
-        ..SceneConfig::default()
+        ..PileConfig::default()
     };
-    scene.camera.intrinsics = Intrinsics::realsense_d435(a.size.0, a.size.1);
-    scene.grasps.gripper.max_opening = a.max_opening;
-    scene.grasps.gripper.jaw_size = a.jaw;
-    scene.grasps.negatives_per_object = a.negatives.unwrap_or(match format {
+    pile.camera.intrinsics = Intrinsics::realsense_d435(a.size.0, a.size.1);
+    pile.grasps.gripper.max_opening = a.max_opening;
+    pile.grasps.gripper.jaw_size = a.jaw;
+    pile.grasps.negatives_per_object = a.negatives.unwrap_or(match format {
         DatasetFormat::Vmrd => 0,
         DatasetFormat::Cornell => 4,
     });
     let opts = SynthOptions {
         format,
-        scenes: a.scenes,
+        piles: a.scenes,
         seed: a.seed,
-        scene,
+        pile,
         test_fraction: a.test_fraction,
         resume: a.resume,
     };
@@ -184,12 +184,12 @@ pub fn run(a: SynthArgs) -> anyhow::Result<ExitCode> {
     println!("  relations:  {}", summary.relations);
     println!(
         "  retried:    {} scenes; unsettled after {} tries: {}; kind not met: {}",
-        summary.retried, opts.scene.max_attempts, summary.unsettled, summary.kind_missed
+        summary.retried, opts.pile.max_attempts, summary.unsettled, summary.kind_missed
     );
     if format == DatasetFormat::Vmrd {
         println!(
             "  image sets: trainval {}, test {}",
-            summary.scenes - summary.test,
+            summary.piles - summary.test,
             summary.test
         );
     }

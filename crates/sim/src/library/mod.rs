@@ -201,13 +201,13 @@ pub fn generate(class: usize, rng: &mut ChaCha8Rng) -> Result<ObjectModel, SimEr
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rng::scene_rng;
+    use crate::rng::pile_rng;
 
     #[test]
     fn every_class_generates_valid_objects_of_plausible_size() {
         for class in 0..VMRD_CLASSES.len() {
             for k in 0..8 {
-                let mut rng = scene_rng(11, class as u64, k, 0);
+                let mut rng = pile_rng(11, class as u64, k, 0);
                 let m = generate(class, &mut rng).unwrap();
                 m.validate().unwrap();
                 let (lo, hi) = m.local_aabb();
@@ -231,9 +231,9 @@ mod tests {
 
     #[test]
     fn generation_is_deterministic() {
-        let a = generate(17, &mut scene_rng(1, 2, 0, 0)).unwrap();
-        let b = generate(17, &mut scene_rng(1, 2, 0, 0)).unwrap();
+        let a = generate(17, &mut pile_rng(1, 2, 0, 0)).unwrap();
+        let b = generate(17, &mut pile_rng(1, 2, 0, 0)).unwrap();
         assert_eq!(a, b);
-        assert!(generate(31, &mut scene_rng(1, 2, 0, 0)).is_err());
+        assert!(generate(31, &mut pile_rng(1, 2, 0, 0)).is_err());
     }
 }
