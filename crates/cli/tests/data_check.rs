@@ -1,56 +1,12 @@
-//! End-to-end tests of `mtgrasp data check` on the data crate's fixtures and the real
+//! End-to-end tests of `mtgrasp data check` on the workspace's fixtures and the real
 //! Cornell sample (`$MTGRASP_DATA/cornell`).
 
-use assert_cmd::Command;
-use mtgrasp_data::image_io::{RgbImage, save_rgb};
+mod util;
+use util::mtgrasp;
+
 use predicates::prelude::*;
-use std::path::{Path, PathBuf};
 
-fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../data/tests/fixtures")
-        .join(name)
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let p = e.unwrap().path();
-        let dst = to.join(p.file_name().unwrap());
-        if p.is_dir() {
-            copy_dir(&p, &dst);
-        } else {
-            std::fs::copy(&p, &dst).unwrap();
-        }
-    }
-}
-
-/// A VMRD fixture in a temporary folder with a JPEG for every annotation but `no_image`.
-fn vmrd_copy(name: &str, no_image: &[&str]) -> tempfile::TempDir {
-    let dir = tempfile::tempdir().unwrap();
-    copy_dir(&fixture(name), dir.path());
-    for e in std::fs::read_dir(dir.path().join("Annotations")).unwrap() {
-        let id = e
-            .unwrap()
-            .path()
-            .file_stem()
-            .unwrap()
-            .to_string_lossy()
-            .into_owned();
-        if !no_image.contains(&id.as_str()) {
-            save_rgb(
-                &dir.path().join(format!("JPEGImages/{id}.jpg")),
-                &RgbImage::new(64, 48),
-            )
-            .unwrap();
-        }
-    }
-    dir
-}
-
-fn mtgrasp() -> Command {
-    Command::cargo_bin("mtgrasp").unwrap()
-}
+use mtgrasp_testutil::vmrd_fixture_copy as vmrd_copy;
 
 #[test]
 fn valid_vmrd_set_passes_with_a_summary() {
@@ -140,11 +96,7 @@ fn unknown_folder_is_a_clear_error() {
 
 #[test]
 fn real_cornell_sample_reports_81_samples() {
-    let Some(root) = std::env::var_os("MTGRASP_DATA")
-        .map(|d| PathBuf::from(d).join("cornell"))
-        .filter(|p| p.is_dir())
-    else {
-        println!("skipped: MTGRASP_DATA not set");
+    let Some(root) = mtgrasp_testutil::real_data("cornell") else {
         return;
     };
     mtgrasp()

@@ -1,7 +1,9 @@
 //! End-to-end test of `mtgrasp demo` at a tiny size: every step of the chain runs for real
 //! (synth, train, predict, eval) and leaves its outputs.
 
-use assert_cmd::Command;
+mod util;
+use util::mtgrasp;
+
 use predicates::prelude::*;
 
 #[test]
@@ -9,8 +11,7 @@ fn tiny_demo_runs_the_whole_chain() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("demo");
     let run = || {
-        Command::cargo_bin("mtgrasp")
-            .unwrap()
+        mtgrasp()
             .args(["demo", "--scenes", "30", "--epochs", "1", "--out"])
             .arg(&out)
             .assert()

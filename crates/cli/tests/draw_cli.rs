@@ -1,17 +1,15 @@
 //! End-to-end tests of `mtgrasp draw` and `mtgrasp data show`: the pictures are checked
 //! pixel by pixel where the convention puts colours (opening edges red, jaw edges blue).
 
-use assert_cmd::Command;
+mod util;
+use util::mtgrasp;
+
 use mtgrasp_data::image_io::{RgbImage, load_rgb, save_rgb};
 use predicates::prelude::*;
 use std::path::Path;
 
 const RED: [u8; 3] = [255, 0, 0];
 const BLUE: [u8; 3] = [0, 0, 255];
-
-fn mtgrasp() -> Command {
-    Command::cargo_bin("mtgrasp").unwrap()
-}
 
 fn grey(w: u32, h: u32) -> RgbImage {
     RgbImage::from_raw(w, h, vec![128; (w * h * 3) as usize]).unwrap()
@@ -182,15 +180,9 @@ fn data_show_draws_a_vmrd_sample() {
 
 #[test]
 fn data_show_on_the_real_cornell_sample() {
-    let Some(data) = std::env::var_os("MTGRASP_DATA").map(std::path::PathBuf::from) else {
-        println!("skipped: MTGRASP_DATA not set");
+    let Some(cornell) = mtgrasp_testutil::real_data("cornell") else {
         return;
     };
-    let cornell = data.join("cornell");
-    if !cornell.is_dir() {
-        println!("skipped: MTGRASP_DATA not set");
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("pcd0100.png");
     mtgrasp()

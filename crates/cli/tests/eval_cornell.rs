@@ -3,25 +3,18 @@
 //! The ground truth is read here directly from the `cpos` files (first rectangle without
 //! NaN), independently of the data crate, to build predictions whose score is known.
 
-use assert_cmd::Command;
+mod util;
+use util::mtgrasp;
+
 use predicates::prelude::*;
 use serde_json::{Value, json};
-use std::path::{Path, PathBuf};
-
-fn cornell_dir() -> Option<PathBuf> {
-    let root = std::env::var_os("MTGRASP_DATA")?;
-    let dir = PathBuf::from(root).join("cornell");
-    dir.is_dir().then_some(dir)
-}
+use std::path::Path;
 
 macro_rules! require_data {
     () => {
-        match cornell_dir() {
+        match mtgrasp_testutil::real_data("cornell") {
             Some(d) => d,
-            None => {
-                println!("skipped: MTGRASP_DATA not set");
-                return;
-            }
+            None => return,
         }
     };
 }
@@ -68,8 +61,7 @@ fn write_predictions(path: &Path, gts: &[(String, Option<[[f64; 2]; 4]>)], dx: f
 }
 
 fn eval_json(args: &[&str]) -> Value {
-    let out = Command::cargo_bin("mtgrasp")
-        .unwrap()
+    let out = mtgrasp()
         .args(["eval", "cornell"])
         .args(args)
         .arg("--json")
@@ -169,8 +161,7 @@ fn split_fold_scores_only_its_test_images_and_table_prints() {
     assert_eq!(ids, fold1);
 
     // a fold past the end is an error
-    Command::cargo_bin("mtgrasp")
-        .unwrap()
+    mtgrasp()
         .args(["eval", "cornell", "--data", path_str(&dir), "--pred"])
         .arg(&pred)
         .arg("--split-file")
@@ -184,8 +175,7 @@ fn split_fold_scores_only_its_test_images_and_table_prints() {
     let mut text = std::fs::read_to_string(&pred).unwrap();
     text.push_str("{\"image\": \"pcd9999\", \"grasps\": []}\n");
     std::fs::write(&pred, text).unwrap();
-    Command::cargo_bin("mtgrasp")
-        .unwrap()
+    mtgrasp()
         .args(["eval", "cornell", "--data", path_str(&dir), "--pred"])
         .arg(&pred)
         .assert()
@@ -207,8 +197,7 @@ fn missing_records_count_wrong_and_bad_files_are_errors() {
     let expected = half.iter().filter(|(_, g)| g.is_some()).count();
     assert_eq!(v["correct"], expected);
     assert_eq!(v["missing_predictions"], 81 - half.len());
-    Command::cargo_bin("mtgrasp")
-        .unwrap()
+    mtgrasp()
         .args(["eval", "cornell", "--data", path_str(&dir), "--pred"])
         .arg(&pred)
         .args(["--iou", "1.5"])
@@ -217,15 +206,13 @@ fn missing_records_count_wrong_and_bad_files_are_errors() {
         .stderr(predicates::str::contains("IoU threshold"));
 
     std::fs::write(&pred, "{\"image\": \"pcd0100\"}\nnot json\n").unwrap();
-    Command::cargo_bin("mtgrasp")
-        .unwrap()
+    mtgrasp()
         .args(["eval", "cornell", "--data", path_str(&dir), "--pred"])
         .arg(&pred)
         .assert()
         .failure()
         .stderr(predicates::str::contains("error:").and(predicates::str::contains("pred.jsonl:2")));
-    Command::cargo_bin("mtgrasp")
-        .unwrap()
+    mtgrasp()
         .args(["eval", "cornell", "--data", path_str(&dir), "--pred"])
         .arg(tmp.path().join("absent.jsonl"))
         .assert()

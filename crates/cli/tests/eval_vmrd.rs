@@ -2,7 +2,9 @@
 //! SPEC section 3 (Pascal VOC XML with `<index>`, `<father>`, `<children>`; grasp lines
 //! `x1 y1 ... x4 y4 OBJ_INDEX`; 1-based boxes on disk).
 
-use assert_cmd::Command;
+mod util;
+use util::mtgrasp;
+
 use predicates::prelude::*;
 use serde_json::{Value, json};
 use std::path::Path;
@@ -121,8 +123,7 @@ fn perfect(turn: f64) -> Vec<Value> {
 }
 
 fn eval(root: &Path, pred: &Path, extra: &[&str]) -> Value {
-    let out = Command::cargo_bin("mtgrasp")
-        .unwrap()
+    let out = mtgrasp()
         .args(["eval", "vmrd", "--data"])
         .arg(root)
         .arg("--pred")
@@ -270,8 +271,7 @@ fn table_warnings_and_errors() {
     let mut records = perfect(0.0);
     records.push(json!({"image": "99999", "objects": []}));
     write_lines(&pred, &records);
-    Command::cargo_bin("mtgrasp")
-        .unwrap()
+    mtgrasp()
         .args(["eval", "vmrd", "--data"])
         .arg(&root)
         .arg("--pred")
@@ -287,8 +287,7 @@ fn table_warnings_and_errors() {
             json!({"image": "00001", "objects": [{"bbox": [0, 0, 10, 10], "class": "spoon", "score": 0.9}]}),
         ],
     );
-    Command::cargo_bin("mtgrasp")
-        .unwrap()
+    mtgrasp()
         .args(["eval", "vmrd", "--data"])
         .arg(&root)
         .arg("--pred")
@@ -297,8 +296,7 @@ fn table_warnings_and_errors() {
         .failure()
         .stderr(predicate::str::contains("spoon").and(predicate::str::contains("00001")));
 
-    Command::cargo_bin("mtgrasp")
-        .unwrap()
+    mtgrasp()
         .args(["eval", "vmrd", "--data"])
         .arg(&root)
         .arg("--pred")

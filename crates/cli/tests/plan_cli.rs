@@ -1,12 +1,10 @@
 //! End-to-end tests of `mtgrasp plan` on predictions files written by hand.
 
-use assert_cmd::Command;
+mod util;
+use util::mtgrasp;
+
 use predicates::prelude::*;
 use std::path::{Path, PathBuf};
-
-fn mtgrasp() -> Command {
-    Command::cargo_bin("mtgrasp").unwrap()
-}
 
 /// `mtgrasp plan --pred PRED ARGS...`, run.
 fn plan(pred: &Path, args: &[&str]) -> assert_cmd::assert::Assert {

@@ -1,7 +1,9 @@
 //! End-to-end tests of `mtgrasp predict`: any image size, folders, depth, a target's pick
 //! plan, and clear errors for missing weights, missing depth and wrong images.
 
-use assert_cmd::Command;
+mod util;
+use util::mtgrasp;
+
 use mtgrasp_data::image_io::{DepthImage, RgbImage, save_depth_png_mm, save_depth_tiff, save_rgb};
 use mtgrasp_model::{Device, InputMode, ModelConfig, MultiTaskNet};
 use predicates::prelude::*;
@@ -21,10 +23,6 @@ fn image(path: &Path, w: u32, h: u32) {
         .flat_map(|i| [(i % w * 3 % 256) as u8, (i / w * 5 % 256) as u8, 90])
         .collect();
     save_rgb(path, &RgbImage::from_raw(w, h, px).unwrap()).unwrap();
-}
-
-fn mtgrasp() -> Command {
-    Command::cargo_bin("mtgrasp").unwrap()
 }
 
 #[test]
@@ -78,6 +76,63 @@ fn predicts_a_folder_of_any_size_with_a_pick_plan() {
     }
     assert!(out.join("00001.png").is_file() && out.join("00002.png").is_file());
     assert!(out.join("00001.plan.json").is_file());
+}
+
+/// `predict --target` and `plan --pred` on the predictions file it wrote share one
+/// confident view, so they give the same plan (the same objects, order and relations).
+#[test]
+fn predict_and_plan_on_its_output_agree() {
+    let root = tempfile::tempdir().unwrap();
+    let w = weights(
+        root.path(),
+        "vmrd.safetensors",
+        &ModelConfig::tiny_vmrd(64, &mtgrasp_data::VMRD_CLASSES),
+    );
+    let img = root.path().join("00001.png");
+    image(&img, 96, 72);
+    let predict = |out: &Path, min_score: &str| {
+        mtgrasp()
+            .args(["predict", "--weights"])
+            .arg(&w)
+            .arg("--image")
+            .arg(&img)
+            .args(["--target", "cup", "--object-threshold", "0"])
+            .args(["--grasp-threshold", "0", "--min-score", min_score, "--out"])
+            .arg(out)
+            .assert()
+            .success();
+    };
+    // A first run to find a threshold that keeps some objects and drops others.
+    let all = root.path().join("all");
+    predict(&all, "0");
+    let records = mtgrasp_scene::read_predictions(&all.join("predictions.jsonl")).unwrap();
+    let mut scores: Vec<f32> = records[0].objects.iter().map(|o| o.score).collect();
+    assert!(scores.len() > 4, "{} objects", scores.len());
+    scores.sort_by(f32::total_cmp);
+    let min_score = format!("{}", scores[scores.len() / 2]);
+    let out = root.path().join("out");
+    predict(&out, &min_score);
+    let pred = out.join("predictions.jsonl");
+    let plan_out = mtgrasp()
+        .args(["plan", "--pred"])
+        .arg(&pred)
+        .args(["--target", "cup", "--json", "--min-score", &min_score])
+        .assert()
+        .success();
+    let from_plan: serde_json::Value =
+        serde_json::from_slice(&plan_out.get_output().stdout).unwrap();
+    let from_predict: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("00001.plan.json")).unwrap()).unwrap();
+    assert_eq!(from_plan, from_predict);
+    // Also for a target given by index (the record's numbering).
+    let plan_index = mtgrasp()
+        .args(["plan", "--pred"])
+        .arg(&pred)
+        .args(["--target", "0", "--json", "--min-score", &min_score])
+        .assert()
+        .success();
+    let v: serde_json::Value = serde_json::from_slice(&plan_index.get_output().stdout).unwrap();
+    assert_eq!(v["target_object"], 0);
 }
 
 #[test]
@@ -181,11 +236,10 @@ fn bad_weights_and_images_are_named() {
 /// (1040x780 and other sizes, multi-task network), with untrained networks.
 #[test]
 fn runs_on_the_real_cornell_sample_and_vmrd_photos() {
-    let Some(data) = std::env::var_os("MTGRASP_DATA")
-        .map(PathBuf::from)
-        .filter(|p| p.join("cornell").is_dir() && p.join("vmrd-photos").is_dir())
-    else {
-        println!("skipped: MTGRASP_DATA not set");
+    let (Some(cornell), Some(photos)) = (
+        mtgrasp_testutil::real_data("cornell"),
+        mtgrasp_testutil::real_data("vmrd-photos"),
+    ) else {
         return;
     };
     let root = tempfile::tempdir().unwrap();
@@ -199,9 +253,9 @@ fn runs_on_the_real_cornell_sample_and_vmrd_photos() {
         .args(["predict", "--weights"])
         .arg(&rgd)
         .arg("--image")
-        .arg(data.join("cornell/pcd0100r.png"))
+        .arg(cornell.join("pcd0100r.png"))
         .arg("--depth")
-        .arg(data.join("cornell/pcd0100d.tiff"))
+        .arg(cornell.join("pcd0100d.tiff"))
         .arg("--out")
         .arg(&out)
         .assert()
@@ -217,7 +271,7 @@ fn runs_on_the_real_cornell_sample_and_vmrd_photos() {
         .args(["predict", "--weights"])
         .arg(&vmrd)
         .arg("--image")
-        .arg(data.join("vmrd-photos"))
+        .arg(&photos)
         .args(["--target", "cup", "--out"])
         .arg(&out)
         .assert()

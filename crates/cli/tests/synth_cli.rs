@@ -1,14 +1,12 @@
 //! End-to-end tests of `mtgrasp synth`: the output passes `mtgrasp data check`, is
 //! byte-identical across runs and thread counts, and `--resume` fills in what is missing.
 
-use assert_cmd::Command;
+mod util;
+use util::mtgrasp;
+
 use predicates::prelude::*;
 use std::collections::BTreeMap;
 use std::path::Path;
-
-fn mtgrasp() -> Command {
-    Command::cargo_bin("mtgrasp").unwrap()
-}
 
 fn synth(format: &str, out: &Path, extra: &[&str]) {
     mtgrasp()

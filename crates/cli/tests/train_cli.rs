@@ -1,7 +1,9 @@
 //! End-to-end tests of `mtgrasp train` and `mtgrasp train-cv` on a tiny synthetic
 //! Cornell-format set, and of `mtgrasp predict` on the checkpoint they write.
 
-use assert_cmd::Command;
+mod util;
+use util::mtgrasp;
+
 use predicates::prelude::*;
 use std::path::Path;
 
@@ -39,10 +41,6 @@ fn tiny_data(dir: &Path) -> std::path::PathBuf {
     std::fs::create_dir_all(&d).unwrap();
     mtgrasp_train::synthetic::write_tiny_cornell(&d, 8, 72, 5, false).unwrap();
     d
-}
-
-fn mtgrasp() -> Command {
-    Command::cargo_bin("mtgrasp").unwrap()
 }
 
 #[test]

@@ -1,14 +1,14 @@
-//! Cornell reader on real files (fixtures copied from `shared/data/cornell`), a hand-made
+//! Cornell reader on real files (fixtures copied from the real Cornell sample), a hand-made
 //! point cloud, the writer, and the full real sample through `MTGRASP_DATA`.
 
 use image::Rgb;
 use mtgrasp_data::image_io::{DepthImage, RgbImage, load_depth, save_depth_tiff, save_rgb};
 use mtgrasp_data::{CheckOptions, DatasetFormat, GraspAnn, Sample, Severity, Split, cornell};
 use mtgrasp_geometry::Point;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 fn fixtures() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/cornell")
+    mtgrasp_testutil::fixture("cornell")
 }
 
 /// The fixture folder copied to a temporary one, with generated images for the samples
@@ -251,11 +251,7 @@ fn writer_round_trips() {
 /// The real 81-sample set in `$MTGRASP_DATA/cornell`.
 #[test]
 fn real_cornell_sample_loads() {
-    let Some(root) = std::env::var_os("MTGRASP_DATA")
-        .map(|d| PathBuf::from(d).join("cornell"))
-        .filter(|p| p.is_dir())
-    else {
-        println!("skipped: MTGRASP_DATA not set");
+    let Some(root) = mtgrasp_testutil::real_data("cornell") else {
         return;
     };
     let report = cornell::load_checked(&root).unwrap();

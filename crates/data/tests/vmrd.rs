@@ -1,62 +1,11 @@
 //! VMRD reader, checked reader and writer on fixtures written to SPEC section 3.
 
 use image::Rgb;
-use mtgrasp_data::image_io::{DepthImage, RgbImage, load_depth, save_depth_png_mm, save_rgb};
+use mtgrasp_data::image_io::{DepthImage, RgbImage, load_depth};
 use mtgrasp_data::vmrd::{self, ImageSet};
 use mtgrasp_data::{CheckOptions, DatasetFormat, Split, VMRD_CLASSES};
-use std::path::{Path, PathBuf};
 
-fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/fixtures")
-        .join(name)
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let p = e.unwrap().path();
-        let dst = to.join(p.file_name().unwrap());
-        if p.is_dir() {
-            copy_dir(&p, &dst);
-        } else {
-            std::fs::copy(&p, &dst).unwrap();
-        }
-    }
-}
-
-/// A fixture copied to a temporary folder with a 64x48 JPEG for every annotation except
-/// those in `no_image`, and a depth PNG for 00002.
-fn fixture_copy(name: &str, no_image: &[&str]) -> tempfile::TempDir {
-    let dir = tempfile::tempdir().unwrap();
-    copy_dir(&fixture(name), dir.path());
-    for e in std::fs::read_dir(dir.path().join("Annotations")).unwrap() {
-        let id = e
-            .unwrap()
-            .path()
-            .file_stem()
-            .unwrap()
-            .to_string_lossy()
-            .into_owned();
-        if no_image.contains(&id.as_str()) {
-            continue;
-        }
-        let img = RgbImage::from_fn(64, 48, |x, y| Rgb([(x * 4) as u8, (y * 5) as u8, 80]));
-        save_rgb(&dir.path().join(format!("JPEGImages/{id}.jpg")), &img).unwrap();
-    }
-    if name == "vmrd" {
-        let d = DepthImage::from_vec(
-            64,
-            48,
-            (0..64 * 48)
-                .map(|i| 0.6 + (i % 64) as f32 * 0.001)
-                .collect(),
-        )
-        .unwrap();
-        save_depth_png_mm(&dir.path().join("Depth/00002.png"), &d).unwrap();
-    }
-    dir
-}
+use mtgrasp_testutil::vmrd_fixture_copy as fixture_copy;
 
 #[test]
 fn loads_the_valid_fixture() {

@@ -139,26 +139,44 @@ pub struct PredictionHead {
     pub output: Conv2d,
 }
 
-impl PredictionHead {
-    /// A head on a `width`-channel feature predicting `values` numbers for each of
-    /// `anchors` anchors. The output bias starts at 0 except at `prior_channel` of each
-    /// anchor (objectness / graspability), which starts at `prior_logit` so that the first
-    /// predictions are confidently negative (RetinaNet's prior; see [`PRIOR_PROBABILITY`]).
-    pub fn new(
-        width: usize,
-        anchors: usize,
-        values: usize,
-        prior_channel: usize,
-        device: &Device,
-    ) -> Self {
+/// Configuration of a [`PredictionHead`].
+#[derive(Config, Debug)]
+pub struct PredictionHeadConfig {
+    /// Channels of the feature map the head reads (the neck's width at its scale).
+    pub width: usize,
+    /// Anchors predicted in each cell.
+    pub anchors: usize,
+    /// Values per anchor ([`crate::AnchorLayout::values`]).
+    pub values: usize,
+    /// The channel of each anchor (below `values`) whose output bias starts at the prior
+    /// logit: objectness or graspability ([`crate::AnchorLayout::score`]).
+    pub prior_channel: usize,
+    /// The probability that channel starts at everywhere (the bias is `ln(p / (1 - p))`).
+    #[config(default = "PRIOR_PROBABILITY")]
+    pub prior_probability: f64,
+}
+
+impl PredictionHeadConfig {
+    /// A head for every anchor of `layout` (its values and score channel).
+    pub fn for_layout(width: usize, anchors: usize, layout: &crate::AnchorLayout) -> Self {
+        Self::new(width, anchors, layout.values, layout.score)
+    }
+
+    /// Builds the head: a 3x3 [`ConvBnLeaky`] from `width` to `2 * width` channels and a
+    /// linear 1x1 convolution with bias to `anchors * values` channels. The output bias
+    /// starts at 0 except at `prior_channel` of each anchor, which starts at the prior
+    /// logit so that the first predictions are confidently negative (RetinaNet's prior).
+    pub fn init(&self, device: &Device) -> PredictionHead {
+        let (width, anchors, values) = (self.width, self.anchors, self.values);
         let feature = ConvBnLeakyConfig::new([width, 2 * width], 3).init(device);
         let mut output = Conv2dConfig::new([2 * width, anchors * values], [1, 1])
             .with_bias(true)
             .init(device);
-        let prior_logit = (PRIOR_PROBABILITY / (1.0 - PRIOR_PROBABILITY)).ln() as f32;
+        let p = self.prior_probability;
+        let prior_logit = (p / (1.0 - p)).ln() as f32;
         let bias: Vec<f32> = (0..anchors * values)
             .map(|i| {
-                if i % values == prior_channel {
+                if i % values == self.prior_channel {
                     prior_logit
                 } else {
                     0.0
@@ -169,9 +187,11 @@ impl PredictionHead {
             TensorData::new(bias, [anchors * values]),
             device,
         )));
-        Self { feature, output }
+        PredictionHead { feature, output }
     }
+}
 
+impl PredictionHead {
     /// # Shapes
     /// - `x`: `[batch, width, h, w]`
     /// - output: `[batch, anchors * values, h, w]`, anchor-major (anchor `a`'s values are

@@ -8,6 +8,7 @@
 //! anchor) are computed here, in one place.
 
 use crate::ModelError;
+use crate::layout::AnchorLayout;
 use serde::{Deserialize, Serialize};
 
 /// The largest stride of every backbone: input sizes must be a multiple of it.
@@ -404,18 +405,28 @@ impl ModelConfig {
     /// Values per OD anchor: 4 box, 1 objectness, `C` class, `C + 1` FC, `C + 1` CC
     /// (100 for the 31 VMRD classes).
     pub fn od_values(&self) -> usize {
-        let c = self.num_classes();
-        5 + c + 2 * (c + 1)
+        self.od_layout().values
+    }
+
+    /// The channel layout of one OD + reasoning anchor.
+    pub fn od_layout(&self) -> AnchorLayout {
+        AnchorLayout::od(self.num_classes())
+    }
+
+    /// The channel layout of one GD anchor (class logits when
+    /// [`ModelConfig::gd_has_class`]).
+    pub fn gd_layout(&self) -> AnchorLayout {
+        AnchorLayout::gd(if self.gd_has_class() {
+            self.num_classes()
+        } else {
+            0
+        })
     }
 
     /// Values per GD anchor: 4 box, 1 theta offset, 1 graspability, `C` class when
     /// [`ModelConfig::gd_has_class`] (37 for VMRD, 6 for GD-only).
     pub fn gd_values(&self) -> usize {
-        6 + if self.gd_has_class() {
-            self.num_classes()
-        } else {
-            0
-        }
+        self.gd_layout().values
     }
 
     /// Factor from anchor pixels to network-input pixels.

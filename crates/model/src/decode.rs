@@ -9,6 +9,7 @@
 use crate::ModelError;
 use crate::config::{ClassActivation, ModelConfig, scale_stride};
 use crate::input::InputTransform;
+use crate::layout::AnchorLayout;
 use crate::net::HeadOutputs;
 use burn::prelude::*;
 use mtgrasp_geometry::{BBox, GraspRect, wrap_half_pi};
@@ -132,10 +133,17 @@ impl Raw {
 
 /// The box centre of an anchor in cell `(gx, gy)` of a scale with this stride, network
 /// pixels: `((sigmoid(t_x) + c_x) s, (sigmoid(t_y) + c_y) s)`.
-fn cell_centre(values: &[f32], gx: usize, gy: usize, stride: f64) -> (f64, f64) {
+fn cell_centre(
+    values: &[f32],
+    layout: &AnchorLayout,
+    gx: usize,
+    gy: usize,
+    stride: f64,
+) -> (f64, f64) {
+    let c = layout.centre().start;
     (
-        (sigmoid64(values[0]) + gx as f64) * stride,
-        (sigmoid64(values[1]) + gy as f64) * stride,
+        (sigmoid64(values[c]) + gx as f64) * stride,
+        (sigmoid64(values[c + 1]) + gy as f64) * stride,
     )
 }
 
@@ -152,7 +160,6 @@ pub fn decode(
     cfg: &ModelConfig,
     min_score: f32,
 ) -> Result<Vec<Detections>, ModelError> {
-    let n_classes = cfg.num_classes();
     let act = cfg.class_activation;
     let od_anchors = cfg.od_anchors_px();
     let gd_anchors = cfg.gd_anchors_px();
@@ -172,36 +179,37 @@ pub fn decode(
         .ok_or_else(|| ModelError::Outputs("no GD output".into()))?;
     let mut dets = vec![Detections::default(); batch];
 
+    let od = cfg.od_layout();
+    let (fc_channels, cc_channels) = (od.fc.clone().unwrap_or(0..0), od.cc.clone().unwrap_or(0..0));
     for (s, (t, anchors)) in outputs.od.iter().zip(&od_anchors).enumerate() {
         let what = format!("OD scale {}", s + 1);
-        let raw = Raw::read(t, anchors.len(), cfg.od_values(), &what)?;
+        let raw = Raw::read(t, anchors.len(), od.values, &what)?;
         check_batch(&raw, batch, &what)?;
         let stride = scale_stride(s + 1) as f64;
         raw.for_each_anchor(&what, |b, a, gx, gy, buf| {
-            let objectness = sigmoid(buf[4]);
+            let objectness = sigmoid(buf[od.score]);
             if objectness < min_score {
                 return;
             }
-            let class_probs = class_probs(&buf[5..5 + n_classes], act);
+            let class_probs = class_probs(&buf[od.class.clone()], act);
             let best = class_probs.iter().copied().fold(0.0f32, f32::max);
             if objectness * best < min_score {
                 return;
             }
-            let fc_start = 5 + n_classes;
-            let cc_start = fc_start + n_classes + 1;
             let p = anchors[a];
-            let (cx, cy) = cell_centre(buf, gx, gy, stride);
-            let w = p[0] * exp_clamped(buf[2]);
-            let h = p[1] * exp_clamped(buf[3]);
+            let (cx, cy) = cell_centre(buf, &od, gx, gy, stride);
+            let [tw, th] = [buf[od.size().start], buf[od.size().start + 1]];
+            let w = p[0] * exp_clamped(tw);
+            let h = p[1] * exp_clamped(th);
             dets[b].objects.push(ObjectDet {
                 bbox: BBox::from_centre(cx, cy, w, h),
                 objectness,
                 class_probs,
-                fc: buf[fc_start..cc_start]
+                fc: buf[fc_channels.clone()]
                     .iter()
                     .map(|&x| sigmoid(x))
                     .collect(),
-                cc: buf[cc_start..cc_start + n_classes + 1]
+                cc: buf[cc_channels.clone()]
                     .iter()
                     .map(|&x| sigmoid(x))
                     .collect(),
@@ -209,32 +217,34 @@ pub fn decode(
         })?;
     }
 
-    let gd_classes = if cfg.gd_has_class() { n_classes } else { 0 };
+    let gd = cfg.gd_layout();
+    let theta_channel = gd.theta.unwrap_or(4);
     for (j, (t, anchors)) in outputs.gd.iter().zip(&gd_anchors).enumerate() {
         let scale = cfg.gd.scales[j];
         let what = format!("GD scale {scale}");
-        let raw = Raw::read(t, anchors.len(), cfg.gd_values(), &what)?;
+        let raw = Raw::read(t, anchors.len(), gd.values, &what)?;
         check_batch(&raw, batch, &what)?;
         let stride = scale_stride(scale) as f64;
         raw.for_each_anchor(&what, |b, a, gx, gy, buf| {
-            let graspability = sigmoid(buf[5]);
+            let graspability = sigmoid(buf[gd.score]);
             if graspability < min_score {
                 return;
             }
-            let class_probs = if gd_classes > 0 {
-                class_probs(&buf[6..6 + gd_classes], act)
+            let class_probs = if gd.classes() > 0 {
+                class_probs(&buf[gd.class.clone()], act)
             } else {
                 Vec::new()
             };
             let best = class_probs.iter().copied().fold(0.0f32, f32::max);
-            if gd_classes > 0 && graspability * best < min_score {
+            if gd.classes() > 0 && graspability * best < min_score {
                 return;
             }
             let p = &anchors[a];
-            let (cx, cy) = cell_centre(buf, gx, gy, stride);
-            let w = p.width * exp_clamped(buf[2]);
-            let h = p.height * exp_clamped(buf[3]);
-            let theta = wrap_half_pi(p.theta + buf[4] as f64);
+            let (cx, cy) = cell_centre(buf, &gd, gx, gy, stride);
+            let [tw, th] = [buf[gd.size().start], buf[gd.size().start + 1]];
+            let w = p.width * exp_clamped(tw);
+            let h = p.height * exp_clamped(th);
+            let theta = wrap_half_pi(p.theta + buf[theta_channel] as f64);
             dets[b].grasps.push(GraspDet {
                 rect: GraspRect::new(cx, cy, w, h, theta),
                 graspability,

@@ -43,7 +43,7 @@ fn cuda(index: usize) -> Result<Device, String> {
 
 #[cfg(not(feature = "cuda"))]
 fn cuda(_index: usize) -> Result<Device, String> {
-    Err("this build has no CUDA backend; rebuild with `--features mtgrasp-model/cuda`".into())
+    Err("this build has no CUDA backend; rebuild mtgrasp with `--features cuda`".into())
 }
 
 #[cfg(feature = "wgpu")]
@@ -53,7 +53,7 @@ fn wgpu() -> Result<Device, String> {
 
 #[cfg(not(feature = "wgpu"))]
 fn wgpu() -> Result<Device, String> {
-    Err("this build has no wgpu backend; rebuild with `--features mtgrasp-model/wgpu`".into())
+    Err("this build has no wgpu backend; rebuild mtgrasp with `--features wgpu`".into())
 }
 
 #[cfg(test)]

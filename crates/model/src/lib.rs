@@ -43,7 +43,7 @@
 //!   `4 + 1 + C + (C + 1) + (C + 1)` values (300 channels for C = 31); GD at the
 //!   configured scales (`{1, 2}` = strides 32, 16 by default) with 1 size anchor x 4
 //!   orientation anchors of `4 + 1 + 1 + C` values (148 channels). Output layouts:
-//!   [`HeadOutputs`].
+//!   [`HeadOutputs`], channel by channel: [`AnchorLayout`].
 //! - **Presets**: [`ModelConfig::vmrd_paper`], [`ModelConfig::vmrd_paper_gd3`],
 //!   [`ModelConfig::cornell_paper`], [`ModelConfig::tiny_vmrd`],
 //!   [`ModelConfig::tiny_cornell`].
@@ -80,13 +80,16 @@ mod device;
 mod error;
 pub mod input;
 pub mod labels;
+pub mod layout;
 pub mod loss;
 pub mod net;
 pub mod targets;
 pub mod weights;
 
 pub use backbone::{Backbone, BackboneFeatures};
-pub use blocks::{ConvBnLeaky, ConvBnLeakyConfig, ConvSet, PredictionHead, Residual};
+pub use blocks::{
+    ConvBnLeaky, ConvBnLeakyConfig, ConvSet, PredictionHead, PredictionHeadConfig, Residual,
+};
 pub use config::{
     BackboneConfig, BackboneKind, ClassActivation, GdHeadConfig, InputConfig, InputMode,
     ModelConfig, NeckConfig, OdHeadConfig, ResizeMode, UpsampleMode,
@@ -96,6 +99,7 @@ pub use device::device_from_name;
 pub use error::ModelError;
 pub use input::{InputTransform, colour_image, prepare_chw, prepare_input, stack_inputs};
 pub use labels::{GraspLabel, Labels, ObjectLabel};
+pub use layout::AnchorLayout;
 pub use loss::{ClassLoss, LossConfig, LossNormalization, LossTerms, LossValues, loss};
 pub use net::{HeadOutputs, MultiTaskNet, Neck};
 pub use targets::{Assignment, HeadKind, Targets, build_targets, ideal_outputs};

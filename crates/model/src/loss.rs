@@ -272,20 +272,17 @@ struct HeadLoss {
 fn head_loss(
     flat: Tensor<2>,
     t: &HeadTargets,
-    pr_channel: usize,
-    class_start: usize,
     batch: usize,
     activation: ClassActivation,
     cfg: &LossConfig,
 ) -> HeadLoss {
     let device = flat.device();
+    let layout = &t.layout;
     let n = t.num_anchors;
     let zero = || Tensor::<1>::zeros([1], &device);
     // ---- negatives
-    let logit = flat
-        .clone()
-        .slice([0..n, pr_channel..pr_channel + 1])
-        .reshape([n]);
+    let score = layout.score..layout.score + 1;
+    let logit = flat.clone().slice([0..n, score.clone()]).reshape([n]);
     let mut neg_weight = t.positive_mask.ones_like() - t.positive_mask.clone();
     if let Some(thr) = cfg.ignore_iou {
         neg_weight = neg_weight * t.best_match.clone().lower_equal_elem(thr).float();
@@ -315,45 +312,42 @@ fn head_loss(
         LossNormalization::SumPerImage => batch as f64,
     };
     let rows = flat.select(0, pos.index.clone()); // [P, V]
-    let xy = sigmoid(rows.clone().slice([0..p, 0..2]));
-    let wh = rows.clone().slice([0..p, 2..4]);
+    let xy = sigmoid(rows.clone().slice([0..p, layout.centre()]));
+    let wh = rows.clone().slice([0..p, layout.size()]);
     let boxes = (Tensor::cat(vec![xy, wh], 1) - pos.boxes.clone())
         .square()
         .sum()
         .div_scalar(norm);
-    let objectness = softplus(rows.clone().slice([0..p, pr_channel..pr_channel + 1]).neg())
+    let objectness = softplus(rows.clone().slice([0..p, score]).neg())
         .sum()
         .div_scalar(norm);
-    let theta = pos.theta.as_ref().map(|th| {
-        (rows.clone().slice([0..p, 4..5]).reshape([p]) - th.clone())
-            .square()
-            .sum()
-            .div_scalar(norm)
+    let theta = pos.theta.as_ref().zip(layout.theta).map(|(th, channel)| {
+        (rows
+            .clone()
+            .slice([0..p, channel..channel + 1])
+            .reshape([p])
+            - th.clone())
+        .square()
+        .sum()
+        .div_scalar(norm)
     });
     let gamma = cfg.gamma();
     let class = pos.class.as_ref().map(|onehot| {
-        let c = onehot.dims()[1];
-        let logits = rows.clone().slice([0..p, class_start..class_start + c]);
+        let logits = rows.clone().slice([0..p, layout.class.clone()]);
         match activation {
             ClassActivation::Softmax => softmax_focal_sum(logits, onehot.clone(), gamma),
             ClassActivation::Sigmoid => binary_focal_sum(logits, onehot.clone(), gamma),
         }
         .div_scalar(norm)
     });
-    let relation = |target: &Option<Tensor<2>>, start: usize| {
-        target.as_ref().map(|y| {
-            let c = y.dims()[1];
-            binary_focal_sum(
-                rows.clone().slice([0..p, start..start + c]),
-                y.clone(),
-                gamma,
-            )
-            .div_scalar(norm)
+    let relation = |target: &Option<Tensor<2>>, channels: &Option<std::ops::Range<usize>>| {
+        target.as_ref().zip(channels.clone()).map(|(y, channels)| {
+            binary_focal_sum(rows.clone().slice([0..p, channels]), y.clone(), gamma)
+                .div_scalar(norm)
         })
     };
-    let c = pos.class.as_ref().map_or(0, |x| x.dims()[1]);
-    let fc = relation(&pos.fc, class_start + c);
-    let cc = relation(&pos.cc, class_start + 2 * c + 1);
+    let fc = relation(&pos.fc, &layout.fc);
+    let cc = relation(&pos.cc, &layout.cc);
     HeadLoss {
         boxes,
         objectness,
@@ -385,8 +379,8 @@ pub fn loss(
     let zero = || Tensor::<1>::zeros([1], &device);
     let od = match (&targets.od, outputs.od.is_empty()) {
         (Some(t), false) => {
-            let flat = flatten(&outputs.od, &t.scales, t.values, b, "OD")?;
-            Some(head_loss(flat, t, 4, 5, b, act, cfg))
+            let flat = flatten(&outputs.od, &t.scales, t.layout.values, b, "OD")?;
+            Some(head_loss(flat, t, b, act, cfg))
         }
         (None, true) => None,
         (Some(_), true) => {
@@ -400,8 +394,14 @@ pub fn loss(
             ));
         }
     };
-    let gd_flat = flatten(&outputs.gd, &targets.gd.scales, targets.gd.values, b, "GD")?;
-    let gd = head_loss(gd_flat, &targets.gd, 5, 6, b, act, cfg);
+    let gd_flat = flatten(
+        &outputs.gd,
+        &targets.gd.scales,
+        targets.gd.layout.values,
+        b,
+        "GD",
+    )?;
+    let gd = head_loss(gd_flat, &targets.gd, b, act, cfg);
 
     let or_zero = |t: Option<Tensor<1>>| t.unwrap_or_else(zero);
     let (od_box, od_obj, od_noobj, od_class, od_fc, od_cc) = match od {

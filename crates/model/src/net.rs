@@ -2,7 +2,9 @@
 
 use crate::ModelError;
 use crate::backbone::{Backbone, BackboneFeatures};
-use crate::blocks::{ConvBnLeaky, ConvBnLeakyConfig, ConvSet, PredictionHead};
+use crate::blocks::{
+    ConvBnLeaky, ConvBnLeakyConfig, ConvSet, PredictionHead, PredictionHeadConfig,
+};
 use crate::config::{MAX_STRIDE, ModelConfig, UpsampleMode};
 use burn::prelude::*;
 use burn::tensor::module::interpolate;
@@ -102,13 +104,15 @@ impl Neck {
 /// Raw network outputs (logits and offsets), one tensor per prediction scale.
 ///
 /// OD scale `i` (scale `i + 1`, stride `32 >> i`): `[batch, A * V_od, H, W]` with `A` the
-/// scale's anchors and, per anchor (anchor-major channels), `V_od = 4 + 1 + C + (C + 1) +
-/// (C + 1)` values in the order `t_x, t_y, t_w, t_h, t_pr, class logits, FC logits, CC
-/// logits` (the last FC / CC entry is "none").
+/// scale's anchors and, per anchor (anchor-major channels), the values of
+/// [`AnchorLayout::od`]: `t_x, t_y, t_w, t_h, t_pr, class logits, FC logits, CC logits`.
 ///
 /// GD scale `j` (the `j`-th entry of `gd.scales`): `[batch, A_g * V_gd, H, W]` with
-/// `A_g = size anchors x orientations` (size-major) and `V_gd = 4 + 1 + 1 (+ C)` values
-/// `t_x, t_y, t_w, t_h, t_theta, t_pr (graspability), class logits`.
+/// `A_g = size anchors x orientations` (size-major) and the values of
+/// [`AnchorLayout::gd`]: `t_x, t_y, t_w, t_h, t_theta, t_pr (graspability), class logits`.
+///
+/// [`AnchorLayout::od`]: crate::AnchorLayout::od
+/// [`AnchorLayout::gd`]: crate::AnchorLayout::gd
 #[derive(Debug, Clone)]
 pub struct HeadOutputs {
     /// OD + reasoning outputs per scale (empty in GD-only mode).
@@ -151,7 +155,8 @@ impl MultiTaskNet {
                     .iter()
                     .enumerate()
                     .map(|(i, a)| {
-                        PredictionHead::new(widths[i], a.len(), cfg.od_values(), 4, device)
+                        PredictionHeadConfig::for_layout(widths[i], a.len(), &cfg.od_layout())
+                            .init(device)
                     })
                     .collect()
             })
@@ -163,13 +168,12 @@ impl MultiTaskNet {
             .iter()
             .zip(&cfg.gd.size_anchors)
             .map(|(&s, sizes)| {
-                PredictionHead::new(
+                PredictionHeadConfig::for_layout(
                     widths[s - 1],
                     sizes.len() * per_size,
-                    cfg.gd_values(),
-                    5,
-                    device,
+                    &cfg.gd_layout(),
                 )
+                .init(device)
             })
             .collect();
         Ok(Self {

@@ -29,7 +29,8 @@
 
 use crate::ModelError;
 use crate::config::{ClassActivation, GdAnchor, ModelConfig, scale_stride};
-use crate::labels::{Labels, multi_hot};
+use crate::labels::{GraspLabel, Labels, ObjectLabel, multi_hot};
+use crate::layout::AnchorLayout;
 use burn::prelude::*;
 use mtgrasp_geometry::{GraspRect, angle_diff_mod_pi, rect_iou, wrap_half_pi};
 
@@ -134,8 +135,8 @@ pub struct HeadTargets {
     pub scales: Vec<ScaleLayout>,
     /// Total anchors `N` over scales, cells and batch.
     pub num_anchors: usize,
-    /// Values per anchor in the output.
-    pub values: usize,
+    /// The channel layout of one anchor in the head's output.
+    pub layout: AnchorLayout,
     /// The positives (`None` when no label was assigned).
     pub positives: Option<PositiveTargets>,
     /// 1 at positive anchors, 0 elsewhere, `[N]`.
@@ -288,8 +289,282 @@ fn one_hot(class: usize, n: usize) -> Vec<f32> {
     v
 }
 
+/// The error for label `i` (`what`: "object" / "grasp") of batch image `b`.
+fn bad_label(b: usize, what: &str, i: usize, msg: String) -> ModelError {
+    ModelError::Input(format!("labels of batch image {b}: {what} {i}: {msg}"))
+}
+
+/// Checks an object label: a valid box, and every class index (own, FC, CC) among the
+/// model's `n_classes`.
+fn check_object(b: usize, i: usize, o: &ObjectLabel, n_classes: usize) -> Result<(), ModelError> {
+    o.bbox
+        .validate()
+        .map_err(|e| bad_label(b, "object", i, e.to_string()))?;
+    if o.class >= n_classes
+        || o.parent_classes
+            .iter()
+            .chain(&o.child_classes)
+            .any(|&c| c >= n_classes)
+    {
+        return Err(bad_label(
+            b,
+            "object",
+            i,
+            format!("class index outside the model's {n_classes} classes"),
+        ));
+    }
+    Ok(())
+}
+
+/// Checks a grasp label's rectangle, and returns its class when the model predicts
+/// grasp classes (then it must have one among the model's `n_classes`).
+fn check_grasp(
+    b: usize,
+    i: usize,
+    g: &GraspLabel,
+    cfg: &ModelConfig,
+) -> Result<Option<usize>, ModelError> {
+    g.rect
+        .validate()
+        .map_err(|e| bad_label(b, "grasp", i, e.to_string()))?;
+    if !cfg.gd_has_class() {
+        return Ok(None);
+    }
+    let n_classes = cfg.num_classes();
+    match g.class {
+        Some(c) if c < n_classes => Ok(Some(c)),
+        Some(c) => Err(bad_label(
+            b,
+            "grasp",
+            i,
+            format!("class {c} outside the model's {n_classes} classes"),
+        )),
+        None => Err(bad_label(
+            b,
+            "grasp",
+            i,
+            "no class, but the model predicts grasp classes".into(),
+        )),
+    }
+}
+
+/// The orientation anchor nearest to `angle` modulo pi; ties to the lower index.
+fn nearest_orientation(angle: f64, orientations: &[f64]) -> usize {
+    let mut best = 0;
+    for (o, &th) in orientations.iter().enumerate() {
+        if angle_diff_mod_pi(angle, th) < angle_diff_mod_pi(angle, orientations[best]) {
+            best = o;
+        }
+    }
+    best
+}
+
+/// The assignment of one batch in progress: the model's anchors and layouts, and what
+/// has been placed so far.
+struct Assigner<'a> {
+    cfg: &'a ModelConfig,
+    batch: usize,
+    od_layout: Vec<ScaleLayout>,
+    gd_layout: Vec<ScaleLayout>,
+    od_anchors: Vec<Vec<[f64; 2]>>,
+    gd_anchors: Vec<Vec<GdAnchor>>,
+    /// Orientation anchors, radians.
+    orientations: Vec<f64>,
+    od: HeadBuild,
+    gd: HeadBuild,
+    assignments: Vec<Assignment>,
+    dropped: usize,
+}
+
+impl<'a> Assigner<'a> {
+    fn new(cfg: &'a ModelConfig, batch: usize) -> Self {
+        let (od_layout, gd_layout) = head_layouts(cfg, batch);
+        let total = |l: &[ScaleLayout]| l.iter().map(|s| s.len(batch)).sum::<usize>();
+        let od = HeadBuild {
+            best: vec![0.0; total(&od_layout)],
+            ..HeadBuild::default()
+        };
+        let gd = HeadBuild {
+            best: vec![0.0; total(&gd_layout)],
+            ..HeadBuild::default()
+        };
+        Self {
+            cfg,
+            batch,
+            od_layout,
+            gd_layout,
+            od_anchors: cfg.od_anchors_px(),
+            gd_anchors: cfg.gd_anchors_px(),
+            orientations: cfg
+                .gd
+                .orientations_deg
+                .iter()
+                .map(|d| d.to_radians())
+                .collect(),
+            od,
+            gd,
+            assignments: Vec::new(),
+            dropped: 0,
+        }
+    }
+
+    /// Whether a centre lies on the network input (else the label is dropped).
+    fn inside(&self, x: f64, y: f64) -> bool {
+        let size = self.cfg.input.size as f64;
+        (0.0..size).contains(&x) && (0.0..size).contains(&y)
+    }
+
+    /// Places object label `i` of image `b` on the best-matching free OD anchor (shape
+    /// IoU; ties to the coarser scale, then the lower anchor), or counts it dropped.
+    fn assign_object(&mut self, b: usize, i: usize, o: &ObjectLabel) {
+        let n_classes = self.cfg.num_classes();
+        let c = o.bbox.centre();
+        let (w, h) = (o.bbox.width(), o.bbox.height());
+        if !self.inside(c.x, c.y) {
+            self.dropped += 1;
+            return;
+        }
+        let mut cands: Vec<(f64, usize, usize)> = Vec::new();
+        for (s, list) in self.od_anchors.iter().enumerate() {
+            let lay = &self.od_layout[s];
+            let (gx, gy) = lay.cell(c.x, c.y);
+            for (a, p) in list.iter().enumerate() {
+                let iou = shape_iou(w, h, p[0], p[1]);
+                let f = lay.flat(b, a, gy, gx);
+                self.od.best[f] = self.od.best[f].max(iou as f32);
+                cands.push((iou, s, a));
+            }
+        }
+        // best first; ties to the coarser scale, then the lower anchor (stable sort)
+        let Some(slot) = self.od.claim(&mut cands, &self.od_layout, b, c.x, c.y) else {
+            self.dropped += 1;
+            return;
+        };
+        let p = self.od_anchors[slot.scale][slot.anchor];
+        let boxes = [
+            slot.offset[0],
+            slot.offset[1],
+            (w / p[0]).ln(),
+            (h / p[1]).ln(),
+        ];
+        self.od.push_positive(slot.flat, &boxes);
+        self.od.class.extend(one_hot(o.class, n_classes));
+        let fc = multi_hot(&o.parent_classes, n_classes);
+        let cc = multi_hot(&o.child_classes, n_classes);
+        self.od.fc.extend_from_slice(&fc);
+        self.od.cc.extend_from_slice(&cc);
+        self.assignments.push(Assignment {
+            head: HeadKind::Od,
+            image: b,
+            label: i,
+            scale: slot.scale,
+            anchor: slot.anchor,
+            cell_x: slot.cell_x,
+            cell_y: slot.cell_y,
+            flat: slot.flat,
+            boxes,
+            theta: 0.0,
+            class: Some(o.class),
+            fc: Some(fc),
+            cc: Some(cc),
+        });
+    }
+
+    /// Places grasp label `i` of image `b` (of grasp class `class`) on the free GD anchor
+    /// of the nearest orientation whose size matches best, or counts it dropped.
+    fn assign_grasp(&mut self, b: usize, i: usize, g: &GraspLabel, class: Option<usize>) {
+        let r = g.rect;
+        if !self.inside(r.cx, r.cy) {
+            self.dropped += 1;
+            return;
+        }
+        let per_size = self.orientations.len();
+        let o_best = nearest_orientation(r.angle, &self.orientations);
+        let mut cands: Vec<(f64, usize, usize)> = Vec::new();
+        for (s, list) in self.gd_anchors.iter().enumerate() {
+            let lay = &self.gd_layout[s];
+            let (gx, gy) = lay.cell(r.cx, r.cy);
+            for (a, p) in list.iter().enumerate() {
+                let f = lay.flat(b, a, gy, gx);
+                let m = anchor_rect_iou(&r, p);
+                self.gd.best[f] = self.gd.best[f].max(m as f32);
+                if a % per_size == o_best {
+                    cands.push((shape_iou(r.width, r.height, p.width, p.height), s, a));
+                }
+            }
+        }
+        let Some(slot) = self.gd.claim(&mut cands, &self.gd_layout, b, r.cx, r.cy) else {
+            self.dropped += 1;
+            return;
+        };
+        let p = self.gd_anchors[slot.scale][slot.anchor];
+        let boxes = [
+            slot.offset[0],
+            slot.offset[1],
+            (r.width / p.width).ln(),
+            (r.height / p.height).ln(),
+        ];
+        let theta = wrap_half_pi(r.angle - p.theta);
+        self.gd.push_positive(slot.flat, &boxes);
+        self.gd.theta.push(theta as f32);
+        if let Some(c) = class {
+            self.gd.class.extend(one_hot(c, self.cfg.num_classes()));
+        }
+        self.assignments.push(Assignment {
+            head: HeadKind::Gd,
+            image: b,
+            label: i,
+            scale: slot.scale,
+            anchor: slot.anchor,
+            cell_x: slot.cell_x,
+            cell_y: slot.cell_y,
+            flat: slot.flat,
+            boxes,
+            theta,
+            class,
+            fc: None,
+            cc: None,
+        });
+    }
+
+    /// The targets as tensors on `device`.
+    fn finish(self, device: &Device) -> Targets {
+        let cfg = self.cfg;
+        let od = cfg.od_head().map(|_| {
+            finish(
+                self.od,
+                self.od_layout,
+                cfg.od_layout(),
+                HeadKind::Od,
+                device,
+            )
+        });
+        let gd = finish(
+            self.gd,
+            self.gd_layout,
+            cfg.gd_layout(),
+            HeadKind::Gd,
+            device,
+        );
+        Targets {
+            batch: self.batch,
+            num_classes: cfg.num_classes(),
+            class_activation: cfg.class_activation,
+            od,
+            gd,
+            assignments: self.assignments,
+            dropped: self.dropped,
+        }
+    }
+}
+
 /// Assigns the labels of a batch (one [`Labels`] per image, network-input pixels of a
 /// `cfg.input.size` input) to anchors and builds the loss targets on `device`.
+///
+/// Steps, per image: check and place each object label on an OD anchor (a GD-only model
+/// ignores object labels), then each grasp label on a GD anchor; then the targets become
+/// tensors. A label whose centre lies off the input, or whose every candidate anchor is
+/// already taken, is dropped and counted ([`Targets::dropped`]).
 ///
 /// Errors on a class index outside the model's classes, a GD label without class when the
 /// model predicts GD classes, and non-finite or degenerate boxes / rectangles (each error
@@ -305,222 +580,20 @@ pub fn build_targets(
         return Err(ModelError::Input("build_targets: empty batch".into()));
     }
     let n_classes = cfg.num_classes();
-    let size = cfg.input.size as f64;
-    let (od_layout, gd_layout) = head_layouts(cfg, batch);
-    let od_anchors = cfg.od_anchors_px();
-    let gd_anchors = cfg.gd_anchors_px();
-    let per_size = cfg.gd.orientations_deg.len();
-    let orientations: Vec<f64> = cfg
-        .gd
-        .orientations_deg
-        .iter()
-        .map(|d| d.to_radians())
-        .collect();
-    let total = |l: &[ScaleLayout]| l.iter().map(|s| s.len(batch)).sum::<usize>();
-    let mut od = HeadBuild {
-        best: vec![0.0; total(&od_layout)],
-        ..HeadBuild::default()
-    };
-    let mut gd = HeadBuild {
-        best: vec![0.0; total(&gd_layout)],
-        ..HeadBuild::default()
-    };
-    let mut assignments = Vec::new();
-    let mut dropped = 0;
-    let inside = |x: f64, y: f64| (0.0..size).contains(&x) && (0.0..size).contains(&y);
-    let bad = |b: usize, what: &str, i: usize, msg: String| {
-        ModelError::Input(format!("labels of batch image {b}: {what} {i}: {msg}"))
-    };
-
+    let mut assigner = Assigner::new(cfg, batch);
     for (b, l) in labels.iter().enumerate() {
-        // ---- objects
-        // (a GD-only model ignores object labels)
         if cfg.od_head().is_some() {
             for (i, o) in l.objects.iter().enumerate() {
-                o.bbox
-                    .validate()
-                    .map_err(|e| bad(b, "object", i, e.to_string()))?;
-                if o.class >= n_classes
-                    || o.parent_classes
-                        .iter()
-                        .chain(&o.child_classes)
-                        .any(|&c| c >= n_classes)
-                {
-                    return Err(bad(
-                        b,
-                        "object",
-                        i,
-                        format!("class index outside the model's {n_classes} classes"),
-                    ));
-                }
-                let c = o.bbox.centre();
-                let (w, h) = (o.bbox.width(), o.bbox.height());
-                if !inside(c.x, c.y) {
-                    dropped += 1;
-                    continue;
-                }
-                let mut cands: Vec<(f64, usize, usize)> = Vec::new();
-                for (s, list) in od_anchors.iter().enumerate() {
-                    let lay = &od_layout[s];
-                    let (gx, gy) = lay.cell(c.x, c.y);
-                    for (a, p) in list.iter().enumerate() {
-                        let iou = shape_iou(w, h, p[0], p[1]);
-                        let f = lay.flat(b, a, gy, gx);
-                        od.best[f] = od.best[f].max(iou as f32);
-                        cands.push((iou, s, a));
-                    }
-                }
-                // best first; ties to the coarser scale, then the lower anchor (stable sort)
-                let Some(slot) = od.claim(&mut cands, &od_layout, b, c.x, c.y) else {
-                    dropped += 1;
-                    continue;
-                };
-                let p = od_anchors[slot.scale][slot.anchor];
-                let boxes = [
-                    slot.offset[0],
-                    slot.offset[1],
-                    (w / p[0]).ln(),
-                    (h / p[1]).ln(),
-                ];
-                od.push_positive(slot.flat, &boxes);
-                od.class.extend(one_hot(o.class, n_classes));
-                let fc = multi_hot(&o.parent_classes, n_classes);
-                let cc = multi_hot(&o.child_classes, n_classes);
-                od.fc.extend_from_slice(&fc);
-                od.cc.extend_from_slice(&cc);
-                assignments.push(Assignment {
-                    head: HeadKind::Od,
-                    image: b,
-                    label: i,
-                    scale: slot.scale,
-                    anchor: slot.anchor,
-                    cell_x: slot.cell_x,
-                    cell_y: slot.cell_y,
-                    flat: slot.flat,
-                    boxes,
-                    theta: 0.0,
-                    class: Some(o.class),
-                    fc: Some(fc),
-                    cc: Some(cc),
-                });
+                check_object(b, i, o, n_classes)?;
+                assigner.assign_object(b, i, o);
             }
         }
-        // ---- grasps
         for (i, g) in l.grasps.iter().enumerate() {
-            let r = g.rect;
-            r.validate()
-                .map_err(|e| bad(b, "grasp", i, e.to_string()))?;
-            let class = if cfg.gd_has_class() {
-                match g.class {
-                    Some(c) if c < n_classes => Some(c),
-                    Some(c) => {
-                        return Err(bad(
-                            b,
-                            "grasp",
-                            i,
-                            format!("class {c} outside the model's {n_classes} classes"),
-                        ));
-                    }
-                    None => {
-                        return Err(bad(
-                            b,
-                            "grasp",
-                            i,
-                            "no class, but the model predicts grasp classes".into(),
-                        ));
-                    }
-                }
-            } else {
-                None
-            };
-            if !inside(r.cx, r.cy) {
-                dropped += 1;
-                continue;
-            }
-            // nearest orientation anchor modulo pi, ties to the lower index
-            let mut o_best = 0;
-            for (o, &th) in orientations.iter().enumerate() {
-                if angle_diff_mod_pi(r.angle, th) < angle_diff_mod_pi(r.angle, orientations[o_best])
-                {
-                    o_best = o;
-                }
-            }
-            let mut cands: Vec<(f64, usize, usize)> = Vec::new();
-            for (s, list) in gd_anchors.iter().enumerate() {
-                let lay = &gd_layout[s];
-                let (gx, gy) = lay.cell(r.cx, r.cy);
-                for (a, p) in list.iter().enumerate() {
-                    let f = lay.flat(b, a, gy, gx);
-                    let m = anchor_rect_iou(&r, p);
-                    gd.best[f] = gd.best[f].max(m as f32);
-                    if a % per_size == o_best {
-                        cands.push((shape_iou(r.width, r.height, p.width, p.height), s, a));
-                    }
-                }
-            }
-            let Some(slot) = gd.claim(&mut cands, &gd_layout, b, r.cx, r.cy) else {
-                dropped += 1;
-                continue;
-            };
-            let p = gd_anchors[slot.scale][slot.anchor];
-            let boxes = [
-                slot.offset[0],
-                slot.offset[1],
-                (r.width / p.width).ln(),
-                (r.height / p.height).ln(),
-            ];
-            let theta = wrap_half_pi(r.angle - p.theta);
-            gd.push_positive(slot.flat, &boxes);
-            gd.theta.push(theta as f32);
-            if let Some(c) = class {
-                gd.class.extend(one_hot(c, n_classes));
-            }
-            assignments.push(Assignment {
-                head: HeadKind::Gd,
-                image: b,
-                label: i,
-                scale: slot.scale,
-                anchor: slot.anchor,
-                cell_x: slot.cell_x,
-                cell_y: slot.cell_y,
-                flat: slot.flat,
-                boxes,
-                theta,
-                class,
-                fc: None,
-                cc: None,
-            });
+            let class = check_grasp(b, i, g, cfg)?;
+            assigner.assign_grasp(b, i, g, class);
         }
     }
-
-    let od_targets = cfg.od_head().map(|_| {
-        finish(
-            od,
-            od_layout,
-            cfg.od_values(),
-            n_classes,
-            HeadKind::Od,
-            device,
-        )
-    });
-    let gd_classes = if cfg.gd_has_class() { n_classes } else { 0 };
-    let gd_targets = finish(
-        gd,
-        gd_layout,
-        cfg.gd_values(),
-        gd_classes,
-        HeadKind::Gd,
-        device,
-    );
-    Ok(Targets {
-        batch,
-        num_classes: n_classes,
-        class_activation: cfg.class_activation,
-        od: od_targets,
-        gd: gd_targets,
-        assignments,
-        dropped,
-    })
+    Ok(assigner.finish(device))
 }
 
 /// Rotated IoU of a label rectangle and an anchor rectangle placed at its centre.
@@ -531,11 +604,13 @@ fn anchor_rect_iou(r: &GraspRect, p: &GdAnchor) -> f64 {
 fn finish(
     h: HeadBuild,
     scales: Vec<ScaleLayout>,
-    values: usize,
-    n_classes: usize,
+    layout: AnchorLayout,
     kind: HeadKind,
     device: &Device,
 ) -> HeadTargets {
+    let n_classes = layout.classes();
+    // FC / CC have one entry per object class plus "none".
+    let relation_values = layout.fc.as_ref().map_or(0, |r| r.len());
     let n = h.best.len();
     let p = h.index.len();
     let mut mask = vec![0.0f32; n];
@@ -553,14 +628,14 @@ fn finish(
             theta: (kind == HeadKind::Gd)
                 .then(|| Tensor::<1>::from_data(TensorData::new(h.theta, [p]), device)),
             class: (n_classes > 0).then(|| t2(h.class, n_classes)),
-            fc: (kind == HeadKind::Od).then(|| t2(h.fc, n_classes + 1)),
-            cc: (kind == HeadKind::Od).then(|| t2(h.cc, n_classes + 1)),
+            fc: layout.fc.is_some().then(|| t2(h.fc, relation_values)),
+            cc: layout.cc.is_some().then(|| t2(h.cc, relation_values)),
         }
     });
     HeadTargets {
         scales,
         num_anchors: n,
-        values,
+        layout,
         positives,
         positive_mask: Tensor::from_data(TensorData::new(mask, [n]), device),
         best_match: Tensor::from_data(TensorData::new(h.best, [n]), device),
@@ -583,21 +658,21 @@ pub fn ideal_outputs(
 ) -> Result<crate::HeadOutputs, ModelError> {
     cfg.validate()?;
     let b = targets.batch;
-    let n_classes = cfg.num_classes();
     let logit = |s: f64| {
         let s = s.clamp(1e-6, 1.0 - 1e-6);
         (s / (1.0 - s)).ln() as f32
     };
     let sign = |on: bool| if on { confidence } else { -confidence };
     let build = |head: &HeadTargets, kind: HeadKind| -> Vec<Tensor<4>> {
-        let v = head.values;
+        let layout = &head.layout;
+        let v = layout.values;
+        let pr = layout.score;
         head.scales
             .iter()
             .enumerate()
             .map(|(si, l)| {
                 let plane = l.grid_h * l.grid_w;
                 let mut data = vec![0.0f32; b * l.anchors * v * plane];
-                let pr = if kind == HeadKind::Od { 4 } else { 5 };
                 for img in 0..b {
                     for a in 0..l.anchors {
                         let base = (img * l.anchors + a) * v * plane;
@@ -613,31 +688,23 @@ pub fn ideal_outputs(
                         + asg.cell_y * l.grid_w
                         + asg.cell_x;
                     let mut set = |k: usize, x: f32| data[base + k * plane] = x;
-                    set(0, logit(asg.boxes[0]));
-                    set(1, logit(asg.boxes[1]));
-                    set(2, asg.boxes[2] as f32);
-                    set(3, asg.boxes[3] as f32);
+                    let [cx, cy] = [layout.centre().start, layout.centre().start + 1];
+                    let [w, h] = [layout.size().start, layout.size().start + 1];
+                    set(cx, logit(asg.boxes[0]));
+                    set(cy, logit(asg.boxes[1]));
+                    set(w, asg.boxes[2] as f32);
+                    set(h, asg.boxes[3] as f32);
                     set(pr, confidence);
-                    let class_start = match kind {
-                        HeadKind::Od => 5,
-                        HeadKind::Gd => {
-                            set(4, asg.theta as f32);
-                            6
-                        }
-                    };
-                    let has_class = kind == HeadKind::Od || cfg.gd_has_class();
-                    if has_class {
-                        for c in 0..n_classes {
-                            set(class_start + c, sign(asg.class == Some(c)));
-                        }
+                    if let Some(t) = layout.theta {
+                        set(t, asg.theta as f32);
                     }
-                    for (start, hot) in [
-                        (class_start + n_classes, &asg.fc),
-                        (class_start + 2 * n_classes + 1, &asg.cc),
-                    ] {
-                        if let Some(hot) = hot {
-                            for (k, &y) in hot.iter().enumerate() {
-                                set(start + k, sign(y > 0.5));
+                    for (c, k) in layout.class.clone().enumerate() {
+                        set(k, sign(asg.class == Some(c)));
+                    }
+                    for (channels, hot) in [(&layout.fc, &asg.fc), (&layout.cc, &asg.cc)] {
+                        if let (Some(channels), Some(hot)) = (channels, hot) {
+                            for (k, &y) in channels.clone().zip(hot.iter()) {
+                                set(k, sign(y > 0.5));
                             }
                         }
                     }

@@ -1,4 +1,4 @@
-//! The input path on the real files in `$MTGRASP_DATA` (skipped when it is not set):
+//! The input path on the real files in `$MTGRASP_DATA` (see `mtgrasp_testutil::real_data`):
 //! Cornell RG-D crops with their labels, and VMRD photos of any size letterboxed and
 //! mapped back.
 
@@ -8,18 +8,12 @@ use mtgrasp_geometry::Point;
 use mtgrasp_model::*;
 use std::path::PathBuf;
 
-fn data_root() -> Option<PathBuf> {
-    let root = std::env::var_os("MTGRASP_DATA").map(PathBuf::from)?;
-    root.is_dir().then_some(root)
-}
-
 #[test]
 fn cornell_samples_become_rgd_crops_with_their_grasps() {
-    let Some(root) = data_root() else {
-        println!("skipped: MTGRASP_DATA not set");
+    let Some(cornell) = mtgrasp_testutil::real_data("cornell") else {
         return;
     };
-    let ds = Dataset::load_as(root.join("cornell"), DatasetFormat::Cornell).unwrap();
+    let ds = Dataset::load_as(cornell, DatasetFormat::Cornell).unwrap();
     let mut cfg = ModelConfig::cornell_paper();
     cfg.backbone.width_multiplier = 0.125;
     let dev = Device::flex();
@@ -76,11 +70,10 @@ fn cornell_samples_become_rgd_crops_with_their_grasps() {
 
 #[test]
 fn vmrd_photos_of_any_size_are_letterboxed_and_mapped_back() {
-    let Some(root) = data_root() else {
-        println!("skipped: MTGRASP_DATA not set");
+    let Some(photos_dir) = mtgrasp_testutil::real_data("vmrd-photos") else {
         return;
     };
-    let mut photos: Vec<PathBuf> = std::fs::read_dir(root.join("vmrd-photos"))
+    let mut photos: Vec<PathBuf> = std::fs::read_dir(photos_dir)
         .unwrap()
         .flatten()
         .map(|e| e.path())

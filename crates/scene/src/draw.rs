@@ -24,8 +24,6 @@ use ab_glyph::{FontRef, PxScale};
 use image::{Rgb, RgbImage};
 use mtgrasp_data::Sample;
 use mtgrasp_geometry::{BBox, Point};
-use std::path::{Path, PathBuf};
-use thiserror::Error;
 
 /// Colour of a grasp's opening edges (`p0 -> p1`, `p2 -> p3`).
 pub const OPENING_COLOUR: Rgb<u8> = Rgb([255, 0, 0]);
@@ -47,16 +45,6 @@ const PALETTE: [Rgb<u8>; 10] = [
     Rgb([150, 110, 255]),
     Rgb([230, 230, 230]),
 ];
-
-/// A picture could not be read, encoded or written.
-#[derive(Debug, Error)]
-#[error("{}: {message}", path.display())]
-pub struct DrawError {
-    /// The image file.
-    pub path: PathBuf,
-    /// What went wrong.
-    pub message: String,
-}
 
 /// Sizes and strengths of what is drawn.
 #[derive(Debug, Clone, PartialEq)]
@@ -394,86 +382,11 @@ pub fn draw_sample(img: &mut RgbImage, sample: &Sample, classes: &[String], styl
     }
 }
 
-/// The files that may hold the image of sample `id` under `dir`, in the order they are
-/// tried: `dir` may be a data set root or its image folder. Cornell names images
-/// `pcdNNNNr.png` next to the labels; VMRD keeps `JPEGImages/NNNNN.jpg` under the root.
-pub fn image_candidates(dir: &Path, id: &str) -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    for folder in [dir.to_path_buf(), dir.join("JPEGImages")] {
-        for name in [
-            format!("{id}.png"),
-            format!("{id}.jpg"),
-            format!("{id}.jpeg"),
-            format!("{id}r.png"),
-        ] {
-            out.push(folder.join(name));
-        }
-    }
-    out
-}
-
-/// The image of sample `id` under `dir` (see [`image_candidates`]), or an error naming
-/// the sample, the folder and the names tried.
-pub fn find_image(dir: &Path, id: &str) -> Result<PathBuf, DrawError> {
-    let candidates = image_candidates(dir, id);
-    if let Some(p) = candidates.iter().find(|p| p.is_file()) {
-        return Ok(p.clone());
-    }
-    let names: Vec<String> = candidates
-        .iter()
-        .filter_map(|p| p.strip_prefix(dir).ok())
-        .map(|p| p.display().to_string())
-        .collect();
-    Err(DrawError {
-        path: dir.to_path_buf(),
-        message: format!("no image for \"{id}\" (tried {})", names.join(", ")),
-    })
-}
-
-/// A file name for the drawing of sample `id`: `id.png`, with path separators and other
-/// characters unsafe in file names replaced by `_`.
-pub fn output_file_name(id: &str) -> String {
-    let safe: String = id
-        .chars()
-        .map(|c| {
-            if c.is_alphanumeric() || matches!(c, '-' | '_' | '.') {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect();
-    let safe = safe.trim_start_matches('.');
-    format!("{}.png", if safe.is_empty() { "_" } else { safe })
-}
-
-/// Reads an image file as 8-bit RGB (through `mtgrasp_data::image_io::load_rgb`: PNG,
-/// JPEG or TIFF; a missing or corrupt file is an error naming it).
-pub fn load_image(path: &Path) -> Result<RgbImage, DrawError> {
-    mtgrasp_data::image_io::load_rgb(path).map_err(|e| DrawError {
-        path: e.path,
-        message: e.message,
-    })
-}
-
 /// Encodes an image as PNG bytes.
 pub fn encode_png(img: &RgbImage) -> Result<Vec<u8>, image::ImageError> {
     let mut buf = std::io::Cursor::new(Vec::new());
     img.write_to(&mut buf, image::ImageFormat::Png)?;
     Ok(buf.into_inner())
-}
-
-/// Writes an image as a PNG file atomically (encoded in memory, then written to a
-/// temporary file renamed over `path`); creates missing folders.
-pub fn save_png(path: &Path, img: &RgbImage) -> Result<(), DrawError> {
-    let bytes = encode_png(img).map_err(|e| DrawError {
-        path: path.to_path_buf(),
-        message: format!("PNG encoding failed: {e}"),
-    })?;
-    mtgrasp_data::atomic::write_atomic_bytes(path, &bytes).map_err(|e| DrawError {
-        path: path.to_path_buf(),
-        message: e.message,
-    })
 }
 
 #[cfg(test)]
@@ -484,6 +397,7 @@ mod tests {
     use crate::scene::{SceneGrasp, SceneObject};
     use mtgrasp_data::{GraspAnn, ObjectAnn};
     use mtgrasp_geometry::GraspRect;
+    use std::path::PathBuf;
 
     const GREY: Rgb<u8> = Rgb([128, 128, 128]);
 
@@ -686,49 +600,5 @@ mod tests {
         draw_scene(&mut img, &s, None, &DrawStyle::default());
         let mut empty = RgbImage::new(0, 0);
         draw_scene(&mut empty, &s, None, &DrawStyle::default());
-    }
-
-    #[test]
-    fn finds_cornell_and_vmrd_images() {
-        let dir = tempfile::tempdir().unwrap();
-        let root = dir.path();
-        std::fs::create_dir(root.join("JPEGImages")).unwrap();
-        std::fs::write(root.join("pcd0100r.png"), b"").unwrap();
-        std::fs::write(root.join("JPEGImages/00001.jpg"), b"").unwrap();
-        assert_eq!(
-            find_image(root, "pcd0100").unwrap(),
-            root.join("pcd0100r.png")
-        );
-        assert_eq!(
-            find_image(root, "00001").unwrap(),
-            root.join("JPEGImages/00001.jpg")
-        );
-        let jpeg = root.join("JPEGImages");
-        assert_eq!(find_image(&jpeg, "00001").unwrap(), jpeg.join("00001.jpg"));
-        let e = find_image(root, "00002").unwrap_err().to_string();
-        assert!(e.contains("\"00002\"") && e.contains("00002.jpg"), "{e}");
-        assert_eq!(output_file_name("00001"), "00001.png");
-        assert_eq!(output_file_name("../a/b"), "_a_b.png");
-        assert_eq!(output_file_name(""), "_.png");
-    }
-
-    #[test]
-    fn png_written_atomically_and_read_back() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("sub/out.png");
-        let mut img = RgbImage::from_pixel(40, 30, GREY);
-        img.put_pixel(3, 4, OPENING_COLOUR);
-        save_png(&path, &img).unwrap();
-        let back = load_image(&path).unwrap();
-        assert_eq!(back, img);
-        assert_eq!(
-            std::fs::read_dir(path.parent().unwrap()).unwrap().count(),
-            1
-        );
-        let bad = dir.path().join("bad.png");
-        std::fs::write(&bad, b"not a png").unwrap();
-        let e = load_image(&bad).unwrap_err();
-        assert!(e.to_string().contains("bad.png"), "{e}");
-        assert!(load_image(&dir.path().join("missing.png")).is_err());
     }
 }

@@ -36,6 +36,18 @@ pub enum SceneError {
         /// What is wrong with it.
         message: String,
     },
+    /// A pick target given by index scores too low for the confident view.
+    #[error("object {index} ({class}) scores {score:.3}, not above --min-score {min_score}")]
+    TargetNotConfident {
+        /// The requested index.
+        index: usize,
+        /// Its class.
+        class: String,
+        /// Its score.
+        score: f32,
+        /// The view's minimum score.
+        min_score: f32,
+    },
     /// A pick target given by index is not among the detected objects.
     #[error("target object {index} does not exist (the scene has {objects} objects)")]
     TargetOutOfRange {

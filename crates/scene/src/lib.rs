@@ -44,7 +44,7 @@ pub mod scene;
 pub use detections::{GraspDet, ObjectDet};
 pub use error::SceneError;
 pub use graph::{DroppedRelation, Relation, RelationGraph};
-pub use plan::{PickPlan, PickStep, StepReason, Target, plan_pick};
+pub use plan::{ConfidentView, PickPlan, PickStep, StepReason, Target, plan_pick};
 pub use postprocess::{PairingOverlap, PostprocessConfig, RelationOverlap, postprocess};
 pub use predictions::{
     PairedGrasp, PredGrasp, PredObject, PredRelation, PredictionRecord, PredictionsError,

@@ -147,6 +147,75 @@ impl PickPlan {
     }
 }
 
+/// The confident view of a post-processed scene, what a robot should act on and a picture
+/// should show: the objects and grasps scoring above `min_score` ([`Scene::confident`]),
+/// and the map from the view's object indices to the full scene's. This is the one
+/// implementation that `mtgrasp predict`, `plan` and `draw` share, so a plan made by
+/// `predict` and one made by `plan --pred` on its predictions file are the same.
+#[derive(Debug, Clone)]
+pub struct ConfidentView<'a> {
+    /// The full scene (every detection above the evaluation thresholds).
+    pub full: &'a Scene,
+    /// The confident part, re-indexed.
+    pub scene: Scene,
+    /// For each object of [`ConfidentView::scene`], its index in [`ConfidentView::full`].
+    pub original: Vec<usize>,
+    /// The threshold (objects and grasps score above it).
+    pub min_score: f32,
+}
+
+impl<'a> ConfidentView<'a> {
+    /// The view of `full` at `min_score`, which must be in `[0, 1]` (0 keeps everything).
+    pub fn new(full: &'a Scene, min_score: f32) -> Result<Self, SceneError> {
+        if !(0.0..=1.0).contains(&min_score) {
+            return Err(SceneError::InvalidConfig(format!(
+                "--min-score must be in [0, 1], got {min_score}"
+            )));
+        }
+        let (scene, original) = full.confident(min_score, min_score);
+        Ok(Self {
+            full,
+            scene,
+            original,
+            min_score,
+        })
+    }
+
+    /// `target` in the view's numbering. A class target is unchanged; an index into the
+    /// full scene maps to its place in the view, and is an error when that object scores
+    /// too low to be in it. An index past the full scene's objects is kept, so that the
+    /// planner reports it.
+    pub fn target(&self, target: &Target) -> Result<Target, SceneError> {
+        let Target::Index(i) = target else {
+            return Ok(target.clone());
+        };
+        let Some(o) = self.full.objects.get(*i) else {
+            return Ok(Target::Index(*i));
+        };
+        match self.original.iter().position(|j| j == i) {
+            Some(k) => Ok(Target::Index(k)),
+            None => Err(SceneError::TargetNotConfident {
+                index: *i,
+                class: o.class.clone(),
+                score: o.score,
+                min_score: self.min_score,
+            }),
+        }
+    }
+
+    /// The pick plan for `target` (numbered as in the full scene) in the view, in the
+    /// view's numbering (what [`crate::draw::draw_scene`] draws on the view); map it back
+    /// with [`PickPlan::map_objects`]`(&self.original)` for the full scene's numbering.
+    pub fn plan(
+        &self,
+        image: &str,
+        target: &Target,
+        last_seen: Option<&BBox>,
+    ) -> Result<PickPlan, SceneError> {
+        plan_pick(&self.scene, image, &self.target(target)?, last_seen)
+    }
+}
+
 /// Plans the picks that reach `target` in `scene` (see the module documentation).
 /// `last_seen` is where the target was seen in an earlier frame, if known. Errors when an
 /// index target does not exist, or when the scene's relations are invalid.

@@ -100,10 +100,10 @@ impl Scene {
     /// (kept and dropped) between kept objects, re-indexed. Order is kept.
     ///
     /// The predictions file holds every detection above the evaluation thresholds (0.01,
-    /// as the reference scores); this is the view for planning and drawing. Relations are
-    /// not recomputed: a relation that a low-score object took from a kept one is lost
-    /// here (`mtgrasp predict` avoids that by post-processing the network's output again
-    /// with the confident thresholds).
+    /// as the reference scores); this is the view for planning and drawing, through
+    /// [`crate::ConfidentView`], the one implementation `predict`, `plan` and `draw` share.
+    /// Relations are not recomputed (a predictions file does not keep the CC scores they
+    /// came from): a relation that a low-score object took from a kept one is lost here.
     ///
     /// Also returns, for each kept object, its index in `self`: the objects of a
     /// post-processed scene are sorted best first, so this is `0..n`; a hand-edited file

@@ -29,8 +29,8 @@ use std::path::{Path, PathBuf};
 
 /// The `format` of [`RunState`] files written by this version.
 pub const STATE_FORMAT: &str = "mtgrasp-run-1";
-/// File names inside a checkpoint folder.
-pub const MODEL_FILE: &str = "model.safetensors";
+/// The network's file inside a checkpoint folder (the layout `mtgrasp-infer` resolves).
+pub use mtgrasp_infer::weights::{MODEL_FILE, checkpoint_dir};
 /// Optimiser state file.
 pub const OPTIMIZER_FILE: &str = "optimizer.bpk";
 /// Parameter ids file.
@@ -115,11 +115,6 @@ pub struct RunState {
     pub test_ids: Vec<String>,
     /// Wall-clock seconds of the run so far (all sessions).
     pub elapsed_seconds: f64,
-}
-
-/// The folder of checkpoint `name` (`last`, `best`) of the run in `out`.
-pub fn checkpoint_dir(out: &Path, name: &str) -> PathBuf {
-    out.join("checkpoints").join(name)
 }
 
 fn io_err(path: &Path) -> impl Fn(std::io::Error) -> TrainError + '_ {

@@ -2,7 +2,7 @@
 //!
 //! ```toml
 //! [data]
-//! path = "../shared/data/cornell"   # relative to the current folder
+//! path = "data/cornell"   # relative to the current folder
 //! split = "image"                   # image | object | ratio | image-sets (VMRD)
 //! folds = 5
 //! fold = 0

@@ -25,6 +25,9 @@ pub enum TrainError {
     /// Post-processing of detections.
     #[error("post-processing: {0}")]
     Scene(#[from] mtgrasp_scene::SceneError),
+    /// Running the network (validation).
+    #[error(transparent)]
+    Infer(#[from] mtgrasp_infer::InferError),
     /// Scoring validation predictions.
     #[error("validation: {0}")]
     Eval(#[from] mtgrasp_eval::EvalError),

@@ -1,9 +1,9 @@
 //! The loop around the multi-task network: it trains `mtgrasp-model`'s network from a TOML
 //! configuration, checkpoints and resumes it exactly, validates it with `mtgrasp-eval`,
-//! logs and plots every loss term, runs the Cornell cross-validation protocol, and runs a
-//! trained network on images (`mtgrasp predict`).
+//! logs and plots every loss term, and runs the Cornell cross-validation protocol.
 //!
-//! It leaves the network, its targets, loss and decoding to `mtgrasp-model`, file formats,
+//! It leaves the network, its targets, loss and decoding to `mtgrasp-model`, running a
+//! trained network (validation included) to `mtgrasp-infer`, file formats,
 //! splits and augmentation to `mtgrasp-data`, post-processing and drawing to
 //! `mtgrasp-scene`, and metrics to `mtgrasp-eval`.
 //!
@@ -12,8 +12,7 @@
 //!   optimiser, schedule, loop, augmentation, loss, post-processing); unknown keys are
 //!   errors naming the key.
 //! - [`trainer::train`]: one run; [`cv::train_cv`]: every fold of a k-fold split with the
-//!   mean and spread; [`predict::predict_images`]: inference on files;
-//!   [`inference::Predictor`]: inference in memory.
+//!   mean and spread.
 //!
 //! # A run folder
 //! ```text
@@ -62,9 +61,6 @@
 //! - **Paths** in a config are relative to the current folder.
 //! - **Ctrl-C** (the CLI sets [`trainer::TrainOptions::stop`]) stops after the current step,
 //!   saves `last` and prints how to resume.
-//! - **predict**: an alpha channel is dropped with a note, a grey image is refused (the
-//!   network takes colour); a depth image is required when the input mode uses depth;
-//!   ids are file stems without Cornell's `r` ([`predict`]).
 
 pub mod baseline;
 pub mod checkpoint;
@@ -74,11 +70,9 @@ pub mod curves;
 pub mod cv;
 mod error;
 pub mod history;
-pub mod inference;
 pub mod optim;
 pub mod param_ids;
 pub mod pipeline;
-pub mod predict;
 pub mod schedule;
 pub mod seeds;
 pub mod synthetic;

@@ -8,7 +8,6 @@ use crate::checkpoint::{
 use crate::config::{SplitKind, TrainConfig};
 use crate::curves::write_curves;
 use crate::history::{EpochRecord, write_metrics_csv};
-use crate::inference::Predictor;
 use crate::optim::build_optimizer;
 use crate::pipeline::{BatchMaker, SampleSet};
 use crate::seeds::{Stream, derive_seed, epoch_order};
@@ -17,6 +16,7 @@ use burn::optim::{GradientsParams, ModuleOptimizer};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use mtgrasp_data::split::Split;
 use mtgrasp_data::{Dataset, Sample};
+use mtgrasp_infer::Predictor;
 use mtgrasp_model::{
     Device, LossValues, ModelConfig, MultiTaskNet, build_targets, device_from_name, loss,
     stack_inputs,
@@ -258,152 +258,162 @@ fn progress_bar(quiet: bool, show: bool, len: usize, epoch: u32, epochs: u32) ->
     pb
 }
 
-/// Trains the network of `cfg` (read from `config_path`, named in messages). Writes into
-/// `cfg.train.out`: `config.toml`, `split.tsv`, `checkpoints/{last,best}`, `metrics.csv`,
-/// `curves.png`.
-///
-/// A new run refuses an output folder that already holds one (resume it, or choose
-/// another folder); a resumed run must have the same model, optimiser, seed, batch and
-/// split as the checkpoint (more epochs are allowed).
-pub fn train(
-    cfg: &TrainConfig,
-    config_path: &Path,
-    mut opts: TrainOptions<'_>,
-) -> Result<RunSummary, TrainError> {
-    let session = Instant::now();
-    cfg.check_paths(config_path)?;
-    let out = cfg.train.out.clone();
-    let last_dir = checkpoint_dir(&out, "last");
-    let has_run = crate::checkpoint_dir::existing(&last_dir).is_some();
-    if opts.resume && !has_run {
+/// Refuses to start a new run over an existing one, or to resume nothing.
+fn check_output(out: &Path, resume: bool) -> Result<(), TrainError> {
+    let has_run = crate::checkpoint_dir::existing(&checkpoint_dir(out, "last")).is_some();
+    if resume && !has_run {
         return Err(TrainError::file(
-            &out,
+            out,
             "nothing to resume: no checkpoints/last in this output folder",
         ));
     }
-    if !opts.resume && has_run {
+    if !resume && has_run {
         return Err(TrainError::file(
-            &out,
+            out,
             "this output folder already holds a training run (checkpoints/last); pass --resume to \
              continue it, or choose another output folder",
         ));
     }
-    let data = load_split(cfg)?;
-    check_classes(&cfg.model, &data.dataset)?;
-    if data.train_ids.is_empty() || data.test_ids.is_empty() {
-        return Err(TrainError::Run(
-            "the split leaves no training or no test image".into(),
-        ));
+    Ok(())
+}
+
+/// Checks that the run saved in `last_dir` can continue under `cfg`: same optimiser,
+/// seed, batch and split (more epochs are allowed).
+fn check_resumable(
+    saved: &RunState,
+    cfg: &TrainConfig,
+    data: &SplitData,
+    out: &Path,
+) -> Result<(), TrainError> {
+    let mismatch = |what: &str, a: String, b: String| {
+        Err(TrainError::Run(format!(
+            "cannot resume {}: the checkpoint was trained with {what} {a}, the config says {b}",
+            out.display()
+        )))
+    };
+    if saved.optimizer != cfg.optim.name() {
+        return mismatch(
+            "optimiser",
+            saved.optimizer.clone(),
+            cfg.optim.name().into(),
+        );
     }
-    let device = device_from_name(&cfg.train.device)?.autodiff();
+    if saved.seed != cfg.train.seed {
+        return mismatch("seed", saved.seed.to_string(), cfg.train.seed.to_string());
+    }
+    if saved.batch != cfg.train.batch {
+        return mismatch(
+            "batch",
+            saved.batch.to_string(),
+            cfg.train.batch.to_string(),
+        );
+    }
+    if saved.train_ids != data.train_ids || saved.test_ids != data.test_ids {
+        return Err(TrainError::Run(format!(
+            "cannot resume {}: the data split differs from the checkpoint's",
+            out.display()
+        )));
+    }
+    Ok(())
+}
+
+/// The state of a run that has not trained yet.
+fn fresh_state(cfg: &TrainConfig, data: &SplitData) -> RunState {
+    RunState {
+        format: STATE_FORMAT.into(),
+        epochs_done: 0,
+        batches_done: 0,
+        step: 0,
+        seed: cfg.train.seed,
+        batch: cfg.train.batch,
+        optimizer: cfg.optim.name().into(),
+        lr: cfg.schedule.lr_at(cfg.optim.lr(), 0),
+        progress: EpochProgress::default(),
+        history: Vec::new(),
+        best: None,
+        train_ids: data.train_ids.clone(),
+        test_ids: data.test_ids.clone(),
+        elapsed_seconds: 0.0,
+    }
+}
+
+/// The network, optimiser and state to start from: the `last` checkpoint when resuming
+/// (after [`check_resumable`]), else a freshly initialised network seeded from the run.
+fn start_or_resume(
+    cfg: &TrainConfig,
+    data: &SplitData,
+    device: &Device,
+    resume: bool,
+) -> Result<(MultiTaskNet, ModuleOptimizer, RunState), TrainError> {
+    let out = &cfg.train.out;
+    let last_dir = checkpoint_dir(out, "last");
     let fresh_optim = build_optimizer(&cfg.optim);
-    let (net, optim, state) = if opts.resume {
+    if resume {
         let (saved, _) = read_state(&last_dir)?;
-        let mismatch = |what: &str, a: String, b: String| {
-            TrainError::Run(format!(
-                "cannot resume {}: the checkpoint was trained with {what} {a}, the config says {b}",
-                out.display()
-            ))
-        };
-        if saved.optimizer != cfg.optim.name() {
-            return Err(mismatch(
-                "optimiser",
-                saved.optimizer,
-                cfg.optim.name().into(),
-            ));
-        }
-        if saved.seed != cfg.train.seed {
-            return Err(mismatch(
-                "seed",
-                saved.seed.to_string(),
-                cfg.train.seed.to_string(),
-            ));
-        }
-        if saved.batch != cfg.train.batch {
-            return Err(mismatch(
-                "batch",
-                saved.batch.to_string(),
-                cfg.train.batch.to_string(),
-            ));
-        }
-        if saved.train_ids != data.train_ids || saved.test_ids != data.test_ids {
-            return Err(TrainError::Run(format!(
-                "cannot resume {}: the data split differs from the checkpoint's",
-                out.display()
-            )));
-        }
-        let r = load_checkpoint(&last_dir, &cfg.model, &device, fresh_optim)?;
-        (r.net, r.optimizer, r.state)
+        check_resumable(&saved, cfg, data, out)?;
+        let r = load_checkpoint(&last_dir, &cfg.model, device, fresh_optim)?;
+        Ok((r.net, r.optimizer, r.state))
     } else {
         device.seed(derive_seed(Stream::Init, cfg.train.seed, 0, 0));
-        let net = MultiTaskNet::new(&cfg.model, &device)?;
-        let state = RunState {
-            format: STATE_FORMAT.into(),
-            epochs_done: 0,
-            batches_done: 0,
-            step: 0,
-            seed: cfg.train.seed,
-            batch: cfg.train.batch,
-            optimizer: cfg.optim.name().into(),
-            lr: cfg.schedule.lr_at(cfg.optim.lr(), 0),
-            progress: EpochProgress::default(),
-            history: Vec::new(),
-            best: None,
-            train_ids: data.train_ids.clone(),
-            test_ids: data.test_ids.clone(),
-            elapsed_seconds: 0.0,
-        };
-        (net, fresh_optim, state)
-    };
-    // The configuration in use, beside the checkpoints (every session writes it).
+        let net = MultiTaskNet::new(&cfg.model, device)?;
+        Ok((net, fresh_optim, fresh_state(cfg, data)))
+    }
+}
+
+/// Writes the configuration in use and the split beside the checkpoints (every session
+/// writes them).
+fn write_run_files(cfg: &TrainConfig, data: &SplitData) -> Result<(), TrainError> {
+    let out = &cfg.train.out;
     let text = cfg
         .to_toml()
         .map_err(|m| TrainError::file(&out.join("config.toml"), m))?;
     mtgrasp_data::atomic::write_atomic_bytes(&out.join("config.toml"), text.as_bytes())?;
-    let split_name = cfg.data.split.name();
     data.split.write(
         &out.join("split.tsv"),
         &format!(
-            "mtgrasp split: {split_name}, test fold {} of {}, seed {}",
+            "mtgrasp split: {}, test fold {} of {}, seed {}",
+            cfg.data.split.name(),
             data.test_fold,
             data.split.k(),
             cfg.data.split_seed
         ),
     )?;
+    Ok(())
+}
 
-    let train_set = SampleSet::new(pick(&data.dataset, &data.train_ids), cfg.train.cache_images);
-    let test = SampleSet::new(pick(&data.dataset, &data.test_ids), cfg.train.cache_images);
-    let mut run = Run {
-        cfg,
-        out: out.clone(),
-        device: device.clone(),
-        net,
-        optim,
-        state,
-        dataset: &data.dataset,
-        test,
-        quiet: opts.quiet,
-    };
-    let metric = primary_metric(&cfg.model);
-    if run.state.epochs_done >= cfg.train.epochs {
-        run.say(&format!(
-            "{}: already trained {} of {} epochs; nothing to do (raise train.epochs to continue)",
-            out.display(),
-            run.state.epochs_done,
-            cfg.train.epochs
-        ));
-    } else {
-        run.say(&format!(
+/// What one optimiser step reports to the loop.
+enum StepEnd {
+    /// Go on with the next batch.
+    Continue,
+    /// [`TrainOptions::stop`] was set: stop after this step.
+    Stop,
+}
+
+impl Run<'_> {
+    /// Prints what the run is about to do: sizes, split, schedule, Cornell's trivial
+    /// baselines, where a resume continues.
+    fn announce(&self, data: &SplitData, resume: bool) {
+        let cfg = self.cfg;
+        if self.state.epochs_done >= cfg.train.epochs {
+            self.say(&format!(
+                "{}: already trained {} of {} epochs; nothing to do (raise train.epochs to continue)",
+                self.out.display(),
+                self.state.epochs_done,
+                cfg.train.epochs
+            ));
+            return;
+        }
+        self.say(&format!(
             "training {} images, validating on {} ({}-wise split, test fold {}), {} epochs, batch {}, {} lr {:e}, output {}",
             data.train_ids.len(),
             data.test_ids.len(),
-            split_name,
+            cfg.data.split.name(),
             data.test_fold,
             cfg.train.epochs,
             cfg.train.batch,
             cfg.optim.name(),
             cfg.optim.lr(),
-            out.display()
+            self.out.display()
         ));
         if cfg.model.od_head().is_none() {
             let score = |p| {
@@ -416,19 +426,183 @@ pub fn train(
                 .map(|r| format!("{:.1}%", 100.0 * r.accuracy))
                 .unwrap_or_else(|e| format!("n/a ({e})"))
             };
-            run.say(&format!(
+            self.say(&format!(
                 "trivial baselines on this test fold (the mean training rectangle): at the image centre {}, at the mean training centre {}",
                 score(crate::baseline::Placement::ImageCentre),
                 score(crate::baseline::Placement::MeanCentre)
             ));
         }
-        if opts.resume {
-            run.say(&format!(
+        if resume {
+            self.say(&format!(
                 "resuming after epoch {} (+{} batches), step {}",
-                run.state.epochs_done, run.state.batches_done, run.state.step
+                self.state.epochs_done, self.state.batches_done, self.state.step
             ));
         }
     }
+
+    /// One optimiser step on a prepared batch at learning rate `lr`; returns the batch's
+    /// loss values. A non-finite loss stops the run with the batch's images named.
+    fn step(
+        &mut self,
+        batch: crate::pipeline::Batch,
+        epoch: u32,
+        lr: f64,
+    ) -> Result<LossValues, TrainError> {
+        let cfg = self.cfg;
+        let ids: Vec<String> = batch.items.iter().map(|p| p.id.clone()).collect();
+        let (inputs, labels): (Vec<Vec<f32>>, Vec<_>) =
+            batch.items.into_iter().map(|p| (p.input, p.labels)).unzip();
+        let x = stack_inputs(&inputs, &cfg.model, &self.device)?;
+        let targets = build_targets(&labels, &cfg.model, &self.device)?;
+        let outputs = self.net.forward(x)?;
+        let terms = loss(&outputs, &targets, &cfg.loss)?;
+        if !terms.values.total.is_finite() {
+            return Err(TrainError::Run(format!(
+                "the loss is {} at epoch {}, batch {} (images {}): training diverged; lower \
+                 optim.lr or set optim.clip_norm",
+                terms.values.total,
+                epoch + 1,
+                batch.index,
+                ids.join(", ")
+            )));
+        }
+        let grads = GradientsParams::from_grads(terms.total.backward(), &self.net);
+        self.net = self.optim.step(lr, self.net.clone(), grads);
+        self.state.step += 1;
+        self.state.batches_done = batch.index + 1;
+        Ok(terms.values)
+    }
+
+    /// Validates (when the schedule says so), records the epoch in the history, keeps
+    /// the best checkpoint, saves `last`, rewrites the logs and prints the epoch's line.
+    fn finish_epoch(
+        &mut self,
+        epoch: u32,
+        lr: f64,
+        clock: &mut SessionClock,
+    ) -> Result<(), TrainError> {
+        let cfg = self.cfg;
+        let metric = primary_metric(&cfg.model);
+        let done = epoch + 1;
+        let every = cfg.train.validate_every;
+        let validation_start = Instant::now();
+        let validation = if every > 0 && (done.is_multiple_of(every) || done == cfg.train.epochs) {
+            self.validate()?
+        } else {
+            Vec::new()
+        };
+        let validation_seconds = validation_start.elapsed().as_secs_f64();
+        let progress = std::mem::take(&mut self.state.progress);
+        let record = EpochRecord {
+            epoch: done,
+            step: self.state.step,
+            lr,
+            images: progress.images,
+            losses: progress.means(),
+            validation,
+            seconds: progress.seconds + validation_seconds,
+        };
+        self.state.epochs_done = done;
+        self.state.batches_done = 0;
+        self.state.lr = cfg.schedule.lr_at(cfg.optim.lr(), done);
+        let value = record.metric(metric);
+        let improved = match (value, &self.state.best) {
+            (Some(v), Some(b)) => v > b.value,
+            (Some(_), None) => true,
+            (None, _) => false,
+        };
+        let line = format!(
+            "epoch {done}/{}  loss {:.4}  lr {lr:e}  {}{:.1} s",
+            cfg.train.epochs,
+            record.loss("total").unwrap_or(f64::NAN),
+            value.map_or(String::new(), |v| format!(
+                "{metric} {:.1}%{}  ",
+                100.0 * v,
+                if improved { " (best)" } else { "" }
+            )),
+            record.seconds
+        );
+        self.state.history.push(record);
+        if improved && let Some(v) = value {
+            self.state.best = Some(Best {
+                metric: metric.into(),
+                value: v,
+                epoch: done,
+            });
+        }
+        clock.bank(&mut self.state);
+        if improved {
+            save_checkpoint(
+                &checkpoint_dir(&self.out, "best"),
+                &self.net,
+                None,
+                &self.state,
+            )?;
+        }
+        self.save_last()?;
+        self.write_logs()?;
+        self.say(&line);
+        Ok(())
+    }
+}
+
+/// Adds the wall-clock time of this session to [`RunState::elapsed_seconds`] in pieces,
+/// each time the state is about to be saved.
+struct SessionClock(Instant);
+
+impl SessionClock {
+    fn bank(&mut self, state: &mut RunState) {
+        state.elapsed_seconds += self.0.elapsed().as_secs_f64();
+        self.0 = Instant::now();
+    }
+}
+
+/// Trains the network of `cfg` (read from `config_path`, named in messages). Writes into
+/// `cfg.train.out`: `config.toml`, `split.tsv`, `checkpoints/{last,best}`, `metrics.csv`,
+/// `curves.png`.
+///
+/// Steps: check the output folder, load the data and its split, start a new network or
+/// resume the `last` checkpoint, write the run's files, then per epoch: the optimiser
+/// steps (with Ctrl-C and `checkpoint_every_steps` checkpoints), validation, logs and
+/// checkpoints.
+///
+/// A new run refuses an output folder that already holds one (resume it, or choose
+/// another folder); a resumed run must have the same model, optimiser, seed, batch and
+/// split as the checkpoint (more epochs are allowed).
+pub fn train(
+    cfg: &TrainConfig,
+    config_path: &Path,
+    mut opts: TrainOptions<'_>,
+) -> Result<RunSummary, TrainError> {
+    let session = Instant::now();
+    cfg.check_paths(config_path)?;
+    let out = cfg.train.out.clone();
+    check_output(&out, opts.resume)?;
+    let data = load_split(cfg)?;
+    check_classes(&cfg.model, &data.dataset)?;
+    if data.train_ids.is_empty() || data.test_ids.is_empty() {
+        return Err(TrainError::Run(
+            "the split leaves no training or no test image".into(),
+        ));
+    }
+    let device = device_from_name(&cfg.train.device)?.autodiff();
+    let (net, optim, state) = start_or_resume(cfg, &data, &device, opts.resume)?;
+    write_run_files(cfg, &data)?;
+
+    let train_set = SampleSet::new(pick(&data.dataset, &data.train_ids), cfg.train.cache_images);
+    let test = SampleSet::new(pick(&data.dataset, &data.test_ids), cfg.train.cache_images);
+    let mut run = Run {
+        cfg,
+        out: out.clone(),
+        device,
+        net,
+        optim,
+        state,
+        dataset: &data.dataset,
+        test,
+        quiet: opts.quiet,
+    };
+    run.announce(&data, opts.resume);
     let maker = BatchMaker {
         set: &train_set,
         model: &cfg.model,
@@ -438,7 +612,7 @@ pub fn train(
     let batch = cfg.train.batch;
     let n_batches = train_set.len().div_ceil(batch);
     let mut outcome = Outcome::Finished;
-    let mut session_mark = Instant::now();
+    let mut clock = SessionClock(Instant::now());
     while run.state.epochs_done < cfg.train.epochs {
         let epoch = run.state.epochs_done;
         let lr = cfg.schedule.lr_at(cfg.optim.lr(), epoch);
@@ -455,35 +629,16 @@ pub fn train(
         pb.set_position(first as u64);
         let epoch_start = Instant::now();
         let seconds_before = run.state.progress.seconds;
-        let mut interrupted = false;
+        let mut end = StepEnd::Continue;
         maker.run_epoch(epoch, &order, batch, first, cfg.train.prefetch, |b| {
             let t = Instant::now();
             let images = b.items.len();
-            let ids: Vec<String> = b.items.iter().map(|p| p.id.clone()).collect();
-            let (inputs, labels): (Vec<Vec<f32>>, Vec<_>) =
-                b.items.into_iter().map(|p| (p.input, p.labels)).unzip();
-            let x = stack_inputs(&inputs, &cfg.model, &run.device)?;
-            let targets = build_targets(&labels, &cfg.model, &run.device)?;
-            let outputs = run.net.forward(x)?;
-            let terms = loss(&outputs, &targets, &cfg.loss)?;
-            if !terms.values.total.is_finite() {
-                return Err(TrainError::Run(format!(
-                    "the loss is {} at epoch {}, batch {} (images {}): training diverged; lower \
-                     optim.lr or set optim.clip_norm",
-                    terms.values.total,
-                    epoch + 1,
-                    b.index,
-                    ids.join(", ")
-                )));
-            }
-            let grads = GradientsParams::from_grads(terms.total.backward(), &run.net);
-            run.net = run.optim.step(lr, run.net.clone(), grads);
-            run.state.step += 1;
-            run.state.batches_done = b.index + 1;
-            let logged = logged_terms(&cfg.model, &terms.values);
+            let index = b.index;
+            let values = run.step(b, epoch, lr)?;
+            let logged = logged_terms(&cfg.model, &values);
             run.state.progress.add(&logged, images);
             run.state.progress.seconds = seconds_before + epoch_start.elapsed().as_secs_f64();
-            let total = f64::from(terms.values.total);
+            let total = f64::from(values.total);
             let rate = images as f64 / t.elapsed().as_secs_f64().max(1e-9);
             let mean = run
                 .state
@@ -498,13 +653,13 @@ pub fn train(
             if let Some(f) = opts.on_step.as_mut() {
                 f(&StepInfo {
                     epoch,
-                    batch: b.index,
+                    batch: index,
                     step: run.state.step,
                     loss: total,
                 });
             }
             if opts.stop.load(Ordering::SeqCst) {
-                interrupted = true;
+                end = StepEnd::Stop;
                 return Ok(false);
             }
             let every = cfg.train.checkpoint_every_steps;
@@ -512,16 +667,14 @@ pub fn train(
                 && run.state.step.is_multiple_of(every)
                 && run.state.batches_done < n_batches
             {
-                run.state.elapsed_seconds += session_mark.elapsed().as_secs_f64();
-                session_mark = Instant::now();
+                clock.bank(&mut run.state);
                 run.save_last()?;
             }
             Ok(true)
         })?;
         pb.finish_and_clear();
-        run.state.elapsed_seconds += session_mark.elapsed().as_secs_f64();
-        session_mark = Instant::now();
-        if interrupted {
+        clock.bank(&mut run.state);
+        if let StepEnd::Stop = end {
             run.save_last()?;
             outcome = Outcome::Interrupted;
             run.say(&format!(
@@ -530,66 +683,11 @@ pub fn train(
                 epoch + 1,
                 run.state.batches_done,
                 n_batches,
-                last_dir.display()
+                checkpoint_dir(&out, "last").display()
             ));
             break;
         }
-        // The epoch is complete.
-        let done = epoch + 1;
-        let every = cfg.train.validate_every;
-        let validation_start = Instant::now();
-        let validation = if every > 0 && (done.is_multiple_of(every) || done == cfg.train.epochs) {
-            run.validate()?
-        } else {
-            Vec::new()
-        };
-        let validation_seconds = validation_start.elapsed().as_secs_f64();
-        let progress = std::mem::take(&mut run.state.progress);
-        let record = EpochRecord {
-            epoch: done,
-            step: run.state.step,
-            lr,
-            images: progress.images,
-            losses: progress.means(),
-            validation,
-            seconds: progress.seconds + validation_seconds,
-        };
-        run.state.epochs_done = done;
-        run.state.batches_done = 0;
-        run.state.lr = cfg.schedule.lr_at(cfg.optim.lr(), done);
-        let value = record.metric(metric);
-        let improved = match (value, &run.state.best) {
-            (Some(v), Some(b)) => v > b.value,
-            (Some(_), None) => true,
-            (None, _) => false,
-        };
-        let line = format!(
-            "epoch {done}/{}  loss {:.4}  lr {lr:e}  {}{:.1} s",
-            cfg.train.epochs,
-            record.loss("total").unwrap_or(f64::NAN),
-            value.map_or(String::new(), |v| format!(
-                "{metric} {:.1}%{}  ",
-                100.0 * v,
-                if improved { " (best)" } else { "" }
-            )),
-            record.seconds
-        );
-        run.state.history.push(record);
-        if improved && let Some(v) = value {
-            run.state.best = Some(Best {
-                metric: metric.into(),
-                value: v,
-                epoch: done,
-            });
-        }
-        run.state.elapsed_seconds += session_mark.elapsed().as_secs_f64();
-        session_mark = Instant::now();
-        if improved {
-            save_checkpoint(&checkpoint_dir(&out, "best"), &run.net, None, &run.state)?;
-        }
-        run.save_last()?;
-        run.write_logs()?;
-        run.say(&line);
+        run.finish_epoch(epoch, lr, &mut clock)?;
     }
     if outcome == Outcome::Finished
         && let Some(b) = &run.state.best

@@ -3,10 +3,10 @@
 
 use crate::TrainError;
 use crate::config::ValidationConfig;
-use crate::inference::Predictor;
 use crate::pipeline::{SampleSet, prepare_labelled};
 use mtgrasp_data::Dataset;
 use mtgrasp_eval::{CornellOptions, VmrdOptions, evaluate_cornell, evaluate_vmrd};
+use mtgrasp_infer::Predictor;
 use mtgrasp_model::ModelConfig;
 use mtgrasp_scene::{PostprocessConfig, PredictionRecord};
 

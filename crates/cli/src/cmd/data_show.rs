@@ -4,7 +4,9 @@ use super::data::FormatArg;
 use anyhow::Context;
 use clap::Args;
 use mtgrasp_data::Dataset;
-use mtgrasp_scene::draw::{DrawStyle, draw_sample, load_image, save_png};
+use mtgrasp_data::image_io::load_rgb;
+use mtgrasp_infer::files::save_png;
+use mtgrasp_scene::draw::{DrawStyle, draw_sample};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -49,7 +51,7 @@ pub fn run_show(a: ShowArgs) -> anyhow::Result<ExitCode> {
             ids.join(", ")
         )
     })?;
-    let mut img = load_image(&sample.image_path)?;
+    let mut img = load_rgb(&sample.image_path)?;
     draw_sample(&mut img, sample, &dataset.classes, &DrawStyle::default());
     save_png(&a.out, &img)?;
     let positives = sample.positive_grasps().count();

@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// The demo's training configuration shipped in `configs/`, the demo's starting point.
-const VMRD_DEMO: &str = include_str!("../../../../configs/vmrd-demo.toml");
+const VMRD_DEMO: &str = include_str!("../../configs/vmrd-demo.toml");
 
 /// The classes of the demo's piles: 8 of the 31 VMRD classes that differ in shape and
 /// colour and that the simulated gripper can grasp (flat, wide towels, paper and notebooks

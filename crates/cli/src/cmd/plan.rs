@@ -4,11 +4,11 @@
 use anyhow::{Context, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
+use mtgrasp_data::image_io::load_rgb;
 use mtgrasp_geometry::BBox;
-use mtgrasp_scene::draw::{
-    DrawStyle, draw_scene, find_image, load_image, output_file_name, save_png,
-};
-use mtgrasp_scene::{PickPlan, PredictionRecord, Scene, Target, plan_pick, read_predictions};
+use mtgrasp_infer::files::{find_image, picture_file_name, save_png};
+use mtgrasp_scene::draw::{DrawStyle, draw_scene};
+use mtgrasp_scene::{ConfidentView, PickPlan, PredictionRecord, Scene, Target, read_predictions};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -58,42 +58,6 @@ pub struct DrawArgs {
     /// detection of the file.
     #[arg(long, default_value_t = crate::cmd::DEFAULT_MIN_SCORE)]
     pub min_score: f32,
-}
-
-fn check_min_score(v: f32) -> anyhow::Result<()> {
-    if !(0.0..=1.0).contains(&v) {
-        bail!("--min-score must be in [0, 1], got {v}");
-    }
-    Ok(())
-}
-
-/// The part of `scene` scoring above `min_score`, the map from its object indices to
-/// `scene`'s, and `target` in its numbering (an index target must score above `min_score`).
-fn confident_view(
-    scene: &Scene,
-    target: Option<&Target>,
-    min_score: f32,
-) -> anyhow::Result<(Scene, Vec<usize>, Option<Target>)> {
-    let (shown, original) = scene.confident(min_score, min_score);
-    let target = match target {
-        Some(Target::Index(i)) => {
-            // An index past the record's objects is past the view's too: the planner
-            // names it.
-            let Some(o) = scene.objects.get(*i) else {
-                return Ok((shown, original, Some(Target::Index(*i))));
-            };
-            let Some(k) = original.iter().position(|j| j == i) else {
-                bail!(
-                    "object {i} ({}) scores {:.3}, not above --min-score {min_score}",
-                    o.class,
-                    o.score
-                );
-            };
-            Some(Target::Index(k))
-        }
-        t => t.cloned(),
-    };
-    Ok((shown, original, target))
 }
 
 fn parse_bbox(s: &str) -> Result<BBox, String> {
@@ -214,11 +178,10 @@ pub fn run_plan(a: PlanArgs) -> anyhow::Result<ExitCode> {
     {
         eprintln!("warning: \"{c}\" is not a VMRD class, and no detected object has it");
     }
-    check_min_score(a.min_score)?;
-    let (shown, original, target) = confident_view(&scene, Some(&a.target), a.min_score)?;
-    let target = target.unwrap_or_else(|| a.target.clone());
-    let plan =
-        plan_pick(&shown, &record.image, &target, a.last_seen.as_ref())?.map_objects(&original);
+    let view = ConfidentView::new(&scene, a.min_score)?;
+    let plan = view
+        .plan(&record.image, &a.target, a.last_seen.as_ref())?
+        .map_objects(&view.original);
     if a.json {
         println!("{}", serde_json::to_string(&plan)?);
     } else {
@@ -234,22 +197,24 @@ fn draw_record(
     style: &DrawStyle,
 ) -> anyhow::Result<PathBuf> {
     let image_path = find_image(&a.images, &record.image)?;
-    let mut img = load_image(&image_path)?;
+    let mut img = load_rgb(&image_path)?;
     let scene = Scene::from_record(record)?;
-    let (shown, _, target) = confident_view(&scene, a.target.as_ref(), a.min_score)?;
-    let plan = match &target {
-        Some(t) => Some(plan_pick(&shown, &record.image, t, None)?),
+    let view = ConfidentView::new(&scene, a.min_score)?;
+    let plan = match &a.target {
+        Some(t) => Some(view.plan(&record.image, t, None)?),
         None => None,
     };
-    draw_scene(&mut img, &shown, plan.as_ref(), style);
-    let out = a.out.join(output_file_name(&record.image));
+    draw_scene(&mut img, &view.scene, plan.as_ref(), style);
+    let out = a.out.join(picture_file_name(&record.image));
     save_png(&out, &img)?;
     Ok(out)
 }
 
 /// Runs `mtgrasp draw`.
 pub fn run_draw(a: DrawArgs) -> anyhow::Result<ExitCode> {
-    check_min_score(a.min_score)?;
+    if !(0.0..=1.0).contains(&a.min_score) {
+        bail!("--min-score must be in [0, 1], got {}", a.min_score);
+    }
     let records = read_predictions(&a.pred)?;
     if !a.images.is_dir() {
         bail!("{}: not a folder (--images)", a.images.display());

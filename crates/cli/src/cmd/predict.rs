@@ -1,9 +1,9 @@
 //! `mtgrasp predict`: a trained network on images. The logic is in
-//! `mtgrasp_train::predict`.
+//! `mtgrasp_infer::predict`.
 
 use clap::Args;
+use mtgrasp_infer::predict::{PredictRequest, predict_images};
 use mtgrasp_scene::{PickPlan, PostprocessConfig, Target};
-use mtgrasp_train::predict::{PredictRequest, predict_images};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -92,7 +92,6 @@ pub fn run(a: PredictArgs) -> anyhow::Result<ExitCode> {
         grasp_score_threshold: a.grasp_threshold,
         ..PostprocessConfig::default()
     };
-    postprocess.validate()?;
     let req = PredictRequest {
         weights: a.weights,
         image: a.image,
