@@ -3,7 +3,7 @@
 use crate::select::{Selection, index_predictions};
 use crate::{EvalError, IouKind, RectMetric};
 use mtgrasp_data::Dataset;
-use mtgrasp_geometry::GraspRect;
+use mtgrasp_geometry::{GraspRect, Point};
 use mtgrasp_scene::PredictionRecord;
 use mtgrasp_scene::predictions::corner_points;
 use serde::{Deserialize, Serialize};
@@ -29,7 +29,8 @@ impl Default for CornellOptions {
 }
 
 impl CornellOptions {
-    /// The GG-CNN / GR-ConvNet variant: pixel-raster IoU, other thresholds unchanged.
+    /// The GR-ConvNet / GG-CNN variant ([`IouKind::Raster`]): their pixel-raster rule,
+    /// thresholds unchanged.
     pub fn raster() -> Self {
         Self {
             metric: RectMetric {
@@ -93,8 +94,9 @@ pub struct CornellReport {
 /// Scores Cornell-style predictions: for each selected image, its first `top_k` grasps
 /// (the file lists them best first) against every positive rectangle of the image. An
 /// image is correct when one of those grasps matches one positive rectangle under
-/// `options.metric`. Both rectangles are rebuilt from their corners
-/// ([`GraspRect::from_corners`]) first.
+/// `options.metric` ([`RectMetric::compare_corners`]: with the exact IoU both rectangles
+/// are rebuilt from their corners first; with [`IouKind::Raster`] the corners are filled as
+/// GR-ConvNet's evaluation fills them).
 ///
 /// `only`: score just these sample ids (a split's test fold); `None` scores every sample.
 /// Records for samples outside the selection are ignored; records for images the data set
@@ -116,17 +118,20 @@ pub fn evaluate_cornell(
     let mut per_image = Vec::with_capacity(selection.len());
     let (mut missing, mut empty, mut no_positives) = (0, 0, 0);
     for sample in selection.samples() {
-        let positives: Vec<GraspRect> = sample
+        // corners of the positive rectangles the reference can rebuild (finite ones)
+        let positives: Vec<[Point; 4]> = sample
             .positive_grasps()
-            .filter_map(|g| g.rect().ok())
+            .filter(|g| g.rect().is_ok())
+            .map(|g| g.corners)
             .collect();
         let record = by_image.get(sample.id.as_str());
-        let grasps: Vec<GraspRect> = record
+        let grasps: Vec<[Point; 4]> = record
             .map(|r| {
                 r.grasps
                     .iter()
                     .take(options.top_k)
-                    .filter_map(|g| GraspRect::from_corners(&corner_points(&g.corners)).ok())
+                    .map(|g| corner_points(&g.corners))
+                    .filter(|c| GraspRect::from_corners(c).is_ok())
                     .collect()
             })
             .unwrap_or_default();
@@ -143,14 +148,14 @@ pub fn evaluate_cornell(
         let matched = grasps.iter().enumerate().find_map(|(rank, g)| {
             positives
                 .iter()
-                .position(|p| metric.matches(g, p))
+                .position(|p| metric.matches_corners(g, p))
                 .map(|gt| (rank, gt))
         });
         let deciding = grasps.get(matched.map_or(0, |(rank, _)| rank));
         let mut best: Option<(f64, f64)> = None;
         if let Some(g) = deciding {
             for p in &positives {
-                let c = metric.compare(g, p);
+                let c = metric.compare_corners(g, p);
                 if best.is_none_or(|(iou, _)| c.iou > iou) {
                     best = Some((c.iou, c.angle_diff_deg));
                 }

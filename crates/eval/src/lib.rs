@@ -35,13 +35,26 @@
 //!   GR-ConvNet's `calculate_iou_match` counts an image as a success if any of its
 //!   `no_grasps` detected grasps matches, with `no_grasps` = `--n-grasps`, default 1; every
 //!   published Cornell number uses 1.
-//! - [`IouKind::Raster`] reproduces GG-CNN / GR-ConvNet's pixel IoU
-//!   (`skimage.draw.polygon` on a canvas; [`mtgrasp_geometry::raster_rect_iou`]). Known
-//!   differences that remain: GG-CNN rounds ground-truth corners to whole pixels and fills
-//!   the labelled quadrilateral rather than the rebuilt rectangle, and its angle test
-//!   passes at exactly 30 degrees (`>` rejects); its images are also cropped / resized
-//!   before scoring, which is the caller's business here. The raster is an option only,
-//!   never the default (SPEC section 4).
+//! - [`IouKind::Raster`] (`eval cornell --raster-iou`) is GR-ConvNet's and GG-CNN's rule
+//!   (`skumra/robotic-grasping`, `utils/dataset_processing/grasp.py`: the Cornell loader
+//!   `load_from_cornell_file`, `GraspRectangle.iou`, and `calculate_iou_match` in
+//!   `evaluation.py`), not an approximation of it ([`RectMetric::compare_corners`]):
+//!   ground-truth corners are rounded to whole pixels (Python's `round`, halves to even);
+//!   both quadrilaterals are filled as given, not as rebuilt rectangles, with
+//!   `skimage.draw.polygon`'s pixel rule of scikit-image 0.18 and later (a pixel counts
+//!   when it is inside, on an edge or at a vertex; nothing at negative rows or columns;
+//!   [`mtgrasp_geometry::raster_polygon_iou`]); IoU = pixels filled twice / pixels filled
+//!   at least once, and must exceed 0.25; the angles are those of `p0 -> p1` of the same
+//!   corners, and the angle test passes *at* 30 degrees (the peer rejects only
+//!   `> pi / 6`). Counting is by scan line on a 65,536-pixel canvas, so huge corners cost
+//!   milliseconds; a canvas that large agrees with the peer's, which is clipped only at 0.
+//!   Known agreement: on 1,944 perturbed predictions over the 81 real Cornell images of
+//!   the sample (`tests/raster_reference.rs`, fixture produced by that code with
+//!   scikit-image 0.26), every verdict and every pixel count is the same. What remains
+//!   the caller's business: the peers crop and resize images (and so ground truth) before
+//!   scoring, and scikit-image before 0.18 used a different edge rule (half-open, as
+//!   GG-CNN's 2018 numbers were computed). The raster is an option only, never the default
+//!   (SPEC section 4).
 //!
 //! mAPg (see [`VmrdOptions`] for every switch; defaults = reference):
 //! - detections: the record's `objects` with score `> 0.01`, at most 100 an image over

@@ -5,8 +5,8 @@
 //! with the reference's `points2label` arithmetic (arctan of the slope, in degrees), the
 //! polygon overlap is found by collecting vertices inside the other polygon and edge
 //! crossings and taking the area of their convex hull (not by clipping), the raster IoU
-//! tests lattice points by projection onto the rectangle's axes, and AP is summed from
-//! its definition. Geometry types are used only to *build* the inputs.
+//! (GR-ConvNet's rule) tests every pixel with the classic crossing test plus an on-edge
+//! test, and AP is summed from its definition. Geometry types are used only to *build* the inputs.
 //!
 //! Exact agreement needs the data to stay clear of the thresholds (an IoU of exactly 0.25
 //! could round either way in two correct implementations): the generators redraw any
@@ -132,16 +132,56 @@ fn exact_iou(a: &Label, b: &Label) -> f64 {
     inter / (a.w * a.h + b.w * b.h - inter)
 }
 
-/// Lattice points (integer x, y) inside or on the rebuilt rectangle, by projection.
-fn lattice(l: &Label) -> Vec<(i64, i64)> {
-    let t = l.deg.to_radians();
-    let (c, s) = (t.cos(), t.sin());
-    let r = (l.w + l.h) as i64 + 2;
+/// GR-ConvNet's loader: ground-truth corners rounded to whole pixels, halves to even.
+fn rounded(q: &Quad) -> Quad {
+    q.map(|[x, y]| [x.round_ties_even(), y.round_ties_even()])
+}
+
+/// Pixels (integer x, y >= 0) in or on the quadrilateral as given: the classic crossing
+/// test, plus points on an edge (collinear and between its ends) or at a vertex.
+fn pixels(q: &Quad) -> Vec<(i64, i64)> {
+    let xmin = q
+        .iter()
+        .map(|p| p[0])
+        .fold(f64::INFINITY, f64::min)
+        .max(0.0) as i64;
+    let ymin = q
+        .iter()
+        .map(|p| p[1])
+        .fold(f64::INFINITY, f64::min)
+        .max(0.0) as i64;
+    let xmax = q
+        .iter()
+        .map(|p| p[0])
+        .fold(f64::NEG_INFINITY, f64::max)
+        .ceil() as i64;
+    let ymax = q
+        .iter()
+        .map(|p| p[1])
+        .fold(f64::NEG_INFINITY, f64::max)
+        .ceil() as i64;
     let mut out = Vec::new();
-    for y in (l.cy as i64 - r)..=(l.cy as i64 + r) {
-        for x in (l.cx as i64 - r)..=(l.cx as i64 + r) {
-            let (dx, dy) = (x as f64 - l.cx, y as f64 - l.cy);
-            if (dx * c + dy * s).abs() <= l.w / 2.0 && (-dx * s + dy * c).abs() <= l.h / 2.0 {
+    for y in ymin..=ymax {
+        for x in xmin..=xmax {
+            let (px, py) = (x as f64, y as f64);
+            let mut odd = false;
+            let mut boundary = false;
+            for i in 0..4 {
+                let (a, b) = (q[i], q[(i + 1) % 4]);
+                if (a[1] > py) != (b[1] > py) {
+                    let xi = a[0] + (py - a[1]) * (b[0] - a[0]) / (b[1] - a[1]);
+                    if px < xi {
+                        odd = !odd;
+                    }
+                }
+                let cross = (b[0] - a[0]) * (py - a[1]) - (b[1] - a[1]) * (px - a[0]);
+                let between = (a[0].min(b[0])..=a[0].max(b[0])).contains(&px)
+                    && (a[1].min(b[1])..=a[1].max(b[1])).contains(&py);
+                if cross == 0.0 && between {
+                    boundary = true;
+                }
+            }
+            if odd || boundary {
                 out.push((x, y));
             }
         }
@@ -149,16 +189,22 @@ fn lattice(l: &Label) -> Vec<(i64, i64)> {
     out
 }
 
-fn raster_iou(a: &Label, b: &Label) -> f64 {
-    let (la, lb) = (lattice(a), lattice(b));
+/// GR-ConvNet's raster IoU: the predicted quadrilateral as given, the labelled one rounded.
+fn raster_iou(pred: &Quad, gt: &Quad) -> f64 {
+    let (la, lb) = (pixels(pred), pixels(&rounded(gt)));
     let set: std::collections::HashSet<(i64, i64)> = la.iter().copied().collect();
     let inter = lb.iter().filter(|p| set.contains(p)).count();
     let union = la.len() + lb.len() - inter;
-    if union == 0 {
+    if inter == 0 {
         0.0
     } else {
         inter as f64 / union as f64
     }
+}
+
+/// GR-ConvNet's angle of `p0 -> p1`, anticlockwise, degrees.
+fn raster_deg(q: &Quad) -> f64 {
+    (-(q[1][1] - q[0][1])).atan2(q[1][0] - q[0][0]).to_degrees()
 }
 
 /// The reference's angle test: `|d| % 180 < 30 or > 150` (for a threshold of 30).
@@ -168,22 +214,28 @@ fn angle_ok(a: &Label, b: &Label, threshold: f64) -> bool {
 }
 
 /// Distance of the pair from the thresholds; small = ambiguous.
-fn margin(a: &Label, b: &Label, iou_thr: f64, raster: bool) -> f64 {
-    let d = (a.deg - b.deg).abs() % 180.0;
-    let iou = if raster { 1.0 } else { exact_iou(a, b) };
+fn margin(pred: &Quad, gt: &Quad, iou_thr: f64, raster: bool) -> f64 {
+    let (a, b) = (label(pred), label(gt));
+    let d = if raster {
+        (raster_deg(pred) - raster_deg(&rounded(gt))).abs() % 180.0
+    } else {
+        (a.deg - b.deg).abs() % 180.0
+    };
+    // the raster IoU is a ratio of pixel counts, the same in any correct implementation
+    let iou = if raster { 1.0 } else { exact_iou(&a, &b) };
     [(iou - iou_thr).abs(), (d - 30.0).abs(), (d - 150.0).abs()]
         .into_iter()
         .fold(f64::INFINITY, f64::min)
 }
 
 fn rect_match(pred: &Quad, gt: &Quad, iou_thr: f64, raster: bool) -> bool {
+    if raster {
+        // GR-ConvNet's angle test passes at 30 degrees; no pair is that close (`margin`)
+        let d = (raster_deg(pred) - raster_deg(&rounded(gt))).abs() % 180.0;
+        return (d <= 30.0 || d >= 150.0) && raster_iou(pred, gt) > iou_thr;
+    }
     let (p, g) = (label(pred), label(gt));
-    let iou = if raster {
-        raster_iou(&p, &g)
-    } else {
-        exact_iou(&p, &g)
-    };
-    angle_ok(&p, &g, 30.0) && iou > iou_thr
+    angle_ok(&p, &g, 30.0) && exact_iou(&p, &g) > iou_thr
 }
 
 fn voc_box_iou(a: [f64; 4], b: [f64; 4]) -> f64 {
@@ -304,10 +356,9 @@ fn cornell_case(seed: u64, iou_thr: f64, raster: bool) -> (Dataset, Vec<Predicti
                     let (w, h) = (rng.random_range(15.0..70.0), rng.random_range(8.0..35.0));
                     random_quad(&mut rng, 300.0, 240.0, w, h, 0.0)
                 };
-                let p = label(&q);
                 if positives
                     .iter()
-                    .all(|g| margin(&p, &label(g), iou_thr, raster) > 1e-7)
+                    .all(|g| margin(&q, g, iou_thr, raster) > 1e-7)
                 {
                     break q;
                 }
@@ -568,11 +619,7 @@ fn vmrd_case(seed: u64) -> (Dataset, Vec<PredictionRecord>) {
                         let cy = (bbox[1] + bbox[3]) / 2.0;
                         random_quad(rng, cx, cy, 40.0, 15.0, 0.0)
                     };
-                    let p = label(&q);
-                    if all_quads
-                        .iter()
-                        .all(|g| margin(&p, &label(g), 0.25, false) > 1e-7)
-                    {
+                    if all_quads.iter().all(|g| margin(&q, g, 0.25, false) > 1e-7) {
                         break q;
                     }
                 };

@@ -11,7 +11,8 @@
 //!
 //! What it provides: [`GraspRect`] and its corners, [`BBox`], exact convex-polygon
 //! intersection ([`convex_intersection_area`]) and from it [`rect_iou`] and
-//! [`rect_bbox_iou`], [`angle_diff_mod_pi`], and greedy NMS over boxes ([`nms_boxes`]) and
+//! [`rect_bbox_iou`], the pixel-raster IoU of GR-ConvNet's evaluation
+//! ([`raster_polygon_iou`], `skimage.draw.polygon`'s rule), [`angle_diff_mod_pi`], and greedy NMS over boxes ([`nms_boxes`]) and
 //! oriented rectangles ([`nms_rects`]). Everything that can meet bad numbers returns `0`
 //! or an error, never panics.
 
@@ -31,7 +32,9 @@ pub use polygon::{
     convex_intersection_area, polygon_area, quad_iou, rect_bbox_intersection, rect_bbox_iou,
     rect_intersection, rect_iou, try_rect_iou,
 };
-pub use raster::raster_rect_iou;
+pub use raster::{
+    RasterCanvas, raster_polygon_counts, raster_polygon_iou, raster_polygon_pixels, raster_rect_iou,
+};
 pub use rect::GraspRect;
 
 use serde::{Deserialize, Serialize};
