@@ -22,20 +22,11 @@ use std::path::PathBuf;
 const FIXTURE: &str = include_str!("fixtures/raster_reference.tsv");
 const ROUNDS: usize = 24;
 
-fn cornell_dir() -> Option<PathBuf> {
-    let root = std::env::var_os("MTGRASP_DATA")?;
-    let dir = PathBuf::from(root).join("cornell");
-    dir.is_dir().then_some(dir)
-}
-
 macro_rules! require_data {
     () => {
-        match cornell_dir() {
+        match mtgrasp_testutil::real_data("cornell") {
             Some(d) => d,
-            None => {
-                println!("skipped: MTGRASP_DATA not set");
-                return;
-            }
+            None => return,
         }
     };
 }

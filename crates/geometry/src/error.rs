@@ -16,4 +16,7 @@ pub enum GeometryError {
         /// Its height, pixels.
         height: f64,
     },
+    /// A value is out of its range, or inputs do not fit together.
+    #[error("{0}")]
+    Invalid(String),
 }

@@ -13,11 +13,13 @@
 //! intersection ([`convex_intersection_area`]) and from it [`rect_iou`] and
 //! [`rect_bbox_iou`], the pixel-raster IoU of GR-ConvNet's evaluation
 //! ([`raster_polygon_iou`], `skimage.draw.polygon`'s rule), [`angle_diff_mod_pi`], and greedy NMS over boxes ([`nms_boxes`]) and
-//! oriented rectangles ([`nms_rects`]). Everything that can meet bad numbers returns `0`
+//! oriented rectangles ([`nms_rects`]); and in [`camera`], the one step into 3-D: a grasp
+//! rectangle and a depth image to a metric gripper pose ([`camera::grasp_pose`]). Everything that can meet bad numbers returns `0`
 //! or an error, never panics.
 
 mod angle;
 mod bbox;
+pub mod camera;
 mod error;
 mod nms;
 mod polygon;
