@@ -17,7 +17,6 @@ use mtgrasp_scene::{PredGrasp, PredictionRecord};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::fmt::Write as _;
-use std::path::PathBuf;
 
 const FIXTURE: &str = include_str!("fixtures/raster_reference.tsv");
 const ROUNDS: usize = 24;
