@@ -116,6 +116,33 @@ fn draw_with_a_target_and_bad_input() {
         .assert()
         .failure()
         .stderr(predicate::str::contains("not a folder"));
+    // The pictures never go into the image folder (nor its data set's), nor onto a file.
+    for into in [images.clone(), dir.path().to_path_buf()] {
+        mtgrasp()
+            .args(["draw", "--pred"])
+            .arg(&pred)
+            .arg("--images")
+            .arg(&into)
+            .arg("--out")
+            .arg(&images)
+            .assert()
+            .failure()
+            .stderr(predicate::str::contains("--out is the image folder"));
+    }
+    mtgrasp()
+        .args(["draw", "--pred"])
+        .arg(&pred)
+        .arg("--images")
+        .arg(&images)
+        .arg("--out")
+        .arg(&pred)
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("--out must be a folder"));
+    assert_eq!(
+        std::fs::read_to_string(&pred).unwrap(),
+        RECORDS.lines().next().unwrap()
+    );
 }
 
 /// A VMRD-format set with one 200x200 image: a box (index 1) under an apple (index 2),
@@ -160,6 +187,18 @@ fn data_show_draws_a_vmrd_sample() {
         .assert()
         .success();
     let img = load_rgb(&out).unwrap();
+    // --out naming a label file (or anything but a .png) is refused, the file untouched.
+    let label = root.join("Grasps/00001.txt");
+    let before = std::fs::read(&label).unwrap();
+    mtgrasp()
+        .args(["data", "show"])
+        .arg(&root)
+        .args(["--sample", "00001", "--out"])
+        .arg(&label)
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("--out must name a .png file"));
+    assert_eq!(std::fs::read(&label).unwrap(), before);
     // The grasp's opening edge (row 85, give or take the 1-based conversion) is red and
     // its jaw edge (column 60) blue.
     assert!([84, 85].iter().any(|&y| pixel(&img, 100, y) == RED));

@@ -135,6 +135,56 @@ fn predict_and_plan_on_its_output_agree() {
     assert_eq!(v["target_object"], 0);
 }
 
+/// A folder run goes on past an unreadable image, writes the predictions of the others,
+/// leaves no older predictions file behind, and says so in its exit status; it never
+/// writes into its input folder, and `--out` must be a folder.
+#[test]
+fn bad_images_in_a_folder_are_reported_and_outputs_never_overwrite_inputs() {
+    let root = tempfile::tempdir().unwrap();
+    let w = weights(
+        root.path(),
+        "vmrd.safetensors",
+        &ModelConfig::tiny_vmrd(64, &mtgrasp_data::VMRD_CLASSES),
+    );
+    let imgs = root.path().join("imgs");
+    std::fs::create_dir_all(&imgs).unwrap();
+    image(&imgs.join("00001.png"), 80, 60);
+    std::fs::write(imgs.join("00002.jpg"), b"\xff\xd8 not really a jpeg").unwrap();
+    image(&imgs.join("00003.png"), 70, 50);
+    let out = root.path().join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("predictions.jsonl"), "{\"image\": \"old\"}\n").unwrap();
+    let run = |out: &Path| {
+        mtgrasp()
+            .args(["predict", "--weights"])
+            .arg(&w)
+            .arg("--image")
+            .arg(&imgs)
+            .arg("--out")
+            .arg(out)
+            .assert()
+    };
+    run(&out)
+        .code(1)
+        .stderr(predicate::str::contains("00002.jpg"))
+        .stderr(predicate::str::contains(
+            "1 of 3 image(s) could not be predicted",
+        ));
+    let records = mtgrasp_scene::read_predictions(&out.join("predictions.jsonl")).unwrap();
+    let ids: Vec<&str> = records.iter().map(|r| r.image.as_str()).collect();
+    assert_eq!(ids, ["00001", "00003"]);
+    assert!(out.join("00003.png").is_file() && !out.join("00002.png").exists());
+    // The image folder itself as --out is refused before anything is written.
+    run(&imgs)
+        .code(1)
+        .stderr(predicate::str::contains("--out is the --image folder"));
+    assert!(!imgs.join("00001.png.tmp").exists() && !imgs.join("predictions.jsonl").exists());
+    // A file as --out.
+    run(&imgs.join("00001.png"))
+        .code(1)
+        .stderr(predicate::str::contains("--out must be a folder"));
+}
+
 #[test]
 fn depth_is_required_when_the_network_takes_it() {
     let root = tempfile::tempdir().unwrap();

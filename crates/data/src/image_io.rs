@@ -276,11 +276,11 @@ pub fn load_depth(path: &Path) -> Result<DepthImage, DataError> {
         .unwrap_or_default();
     match ext.as_str() {
         "tif" | "tiff" => {
-            let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
+            let bytes = crate::bounded::read_limited(path, crate::bounded::MAX_IMAGE_FILE_BYTES)?;
             decode_depth_tiff(&bytes, path)
         }
         "png" => {
-            let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
+            let bytes = crate::bounded::read_limited(path, crate::bounded::MAX_IMAGE_FILE_BYTES)?;
             decode_depth_png_mm(&bytes, path)
         }
         "txt" | "pcd" => crate::cornell::read_pcd_depth(

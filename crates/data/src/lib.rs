@@ -28,6 +28,7 @@
 
 pub mod atomic;
 pub mod augment;
+pub mod bounded;
 pub mod check;
 pub mod classes;
 pub mod cornell;

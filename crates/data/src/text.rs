@@ -8,7 +8,7 @@ use std::path::Path;
 /// Reads a whole file as text. Bytes that are not UTF-8 become U+FFFD, so a binary file
 /// fed to a text parser fails later with a line number instead of here without one.
 pub(crate) fn read_text(path: &Path) -> Result<String, DataError> {
-    let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
+    let bytes = crate::bounded::read_limited(path, crate::bounded::MAX_TEXT_BYTES)?;
     Ok(match String::from_utf8(bytes) {
         Ok(s) => s,
         Err(e) => String::from_utf8_lossy(e.as_bytes()).into_owned(),

@@ -75,10 +75,46 @@ pub struct ImageResult {
 pub struct PredictSummary {
     /// The weights file used.
     pub weights: PathBuf,
-    /// Per image, in file-name order.
+    /// Per image that succeeded, in file-name order.
     pub images: Vec<ImageResult>,
-    /// The predictions file written.
+    /// The images that could not be predicted, with the error (the run goes on without
+    /// them).
+    pub failed: Vec<(PathBuf, String)>,
+    /// The predictions file written (the images that succeeded).
     pub predictions: PathBuf,
+}
+
+/// Checks that `--out` can hold the outputs without writing over an input: it must be a
+/// folder (or not exist yet), and neither the image folder nor the depth folder.
+fn check_out(req: &PredictRequest) -> Result<(), InferError> {
+    if req.out.exists() && !req.out.is_dir() {
+        return Err(InferError::file(
+            &req.out,
+            "--out must be a folder (this is a file)",
+        ));
+    }
+    let same = |a: &Path| {
+        let (Ok(a), Ok(b)) = (a.canonicalize(), req.out.canonicalize()) else {
+            return false;
+        };
+        a == b
+    };
+    for (flag, input) in [
+        ("--image", Some(&req.image)),
+        ("--depth", req.depth.as_ref()),
+    ] {
+        if let Some(dir) = input.filter(|d| d.is_dir())
+            && same(dir)
+        {
+            return Err(InferError::file(
+                &req.out,
+                format!(
+                    "--out is the {flag} folder; the pictures would be written among the inputs: choose another folder"
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Checks `--depth` against `--image`: a file for a file, a folder for a folder.
@@ -155,49 +191,72 @@ pub fn predict_images(
     req.postprocess.validate()?;
     let images = list_images(&req.image)?;
     check_depth_arg(req, req.image.is_file())?;
+    check_out(req)?;
     let device: Device = mtgrasp_model::device_from_name(&req.device)?;
     let (predictor, weights) = Predictor::load(&req.weights, device, req.postprocess.clone())?;
-    let mut results = Vec::with_capacity(images.len());
-    for path in &images {
-        let id = image_id(path);
-        let (mut rgb, note) = load_colour(path)?;
-        let mut notes: Vec<String> = note.into_iter().collect();
-        let depth = depth_for(req, &predictor, path, &id, rgb.dimensions(), &mut notes)?;
-        let (scene, timings) = predictor
-            .predict(&rgb, depth.as_ref())
-            .map_err(|e| InferError::file(path, e.to_string()))?;
-        let view = ConfidentView::new(&scene, req.min_score)?;
-        let plan = match &req.target {
-            Some(t) => Some(view.plan(&id, t, None)?),
-            None => None,
-        };
-        draw_scene(&mut rgb, &view.scene, plan.as_ref(), &DrawStyle::default());
-        let drawing = req.out.join(picture_file_name(&id));
-        save_png(&drawing, &rgb)?;
-        let plan = plan.map(|p| p.map_objects(&view.original));
-        if let Some(p) = &plan {
-            save_json(&req.out.join(plan_file_name(&id)), p)?;
-        }
-        let result = ImageResult {
-            shown_objects: view.scene.objects.len(),
-            path: path.clone(),
-            record: scene.to_record(&id),
-            id,
-            plan,
-            timings,
-            notes,
-            drawing,
-        };
-        on_image(&result);
-        results.push(result);
-    }
+    // An older predictions file must not stay beside new pictures if this run stops.
     let predictions = req.out.join("predictions.jsonl");
+    if predictions.is_file() {
+        std::fs::remove_file(&predictions)
+            .map_err(|e| InferError::file(&predictions, e.to_string()))?;
+    }
+    let mut results = Vec::with_capacity(images.len());
+    let mut failed = Vec::new();
+    for path in &images {
+        match predict_one(req, &predictor, path) {
+            Ok(result) => {
+                on_image(&result);
+                results.push(result);
+            }
+            // A plan or drawing error is as much about this image as a decoding one:
+            // report it and go on with the others.
+            Err(e) => failed.push((path.clone(), e.to_string())),
+        }
+    }
     let records: Vec<PredictionRecord> = results.iter().map(|r| r.record.clone()).collect();
     write_predictions(&predictions, &records)
         .map_err(|e| InferError::file(&predictions, e.to_string()))?;
     Ok(PredictSummary {
         weights,
         images: results,
+        failed,
         predictions,
+    })
+}
+
+/// Predicts, draws and plans one image.
+fn predict_one(
+    req: &PredictRequest,
+    predictor: &Predictor,
+    path: &Path,
+) -> Result<ImageResult, InferError> {
+    let id = image_id(path);
+    let (mut rgb, note) = load_colour(path)?;
+    let mut notes: Vec<String> = note.into_iter().collect();
+    let depth = depth_for(req, predictor, path, &id, rgb.dimensions(), &mut notes)?;
+    let (scene, timings) = predictor
+        .predict(&rgb, depth.as_ref())
+        .map_err(|e| InferError::file(path, e.to_string()))?;
+    let view = ConfidentView::new(&scene, req.min_score)?;
+    let plan = match &req.target {
+        Some(t) => Some(view.plan(&id, t, None)?),
+        None => None,
+    };
+    draw_scene(&mut rgb, &view.scene, plan.as_ref(), &DrawStyle::default());
+    let drawing = req.out.join(picture_file_name(&id));
+    save_png(&drawing, &rgb)?;
+    let plan = plan.map(|p| p.map_objects(&view.original));
+    if let Some(p) = &plan {
+        save_json(&req.out.join(plan_file_name(&id)), p)?;
+    }
+    Ok(ImageResult {
+        shown_objects: view.scene.objects.len(),
+        path: path.to_path_buf(),
+        record: scene.to_record(&id),
+        id,
+        plan,
+        timings,
+        notes,
+        drawing,
     })
 }

@@ -485,6 +485,62 @@ impl ModelConfig {
                 ),
             );
         }
+        // Bounds on everything that sizes the network, checked before anything is built
+        // (a stage depth of 100000 in a config or a weights file's metadata would
+        // otherwise allocate until the process aborts).
+        if let Some(i) = depth.iter().position(|&d| d > limits::MAX_STAGE_DEPTH) {
+            return bad(
+                "backbone.depth",
+                format!(
+                    "stage {i} has {} blocks, more than the limit of {}",
+                    depth[i],
+                    limits::MAX_STAGE_DEPTH
+                ),
+            );
+        }
+        if self.classes.len() > limits::MAX_CLASSES {
+            return bad(
+                "classes",
+                format!(
+                    "{} classes, more than the limit of {}",
+                    self.classes.len(),
+                    limits::MAX_CLASSES
+                ),
+            );
+        }
+        if self.neck.convs_per_scale > limits::MAX_NECK_CONVS {
+            return bad(
+                "neck.convs_per_scale",
+                format!(
+                    "{} is more than the limit of {}",
+                    self.neck.convs_per_scale,
+                    limits::MAX_NECK_CONVS
+                ),
+            );
+        }
+        let too_many = |field: &str, n: usize, max: usize| {
+            bad(field, format!("{n} entries, more than the limit of {max}"))
+        };
+        if let Some(od) = self.od_head()
+            && let Some(l) = od.anchors.iter().find(|l| l.len() > limits::MAX_ANCHORS)
+        {
+            return too_many("od.anchors", l.len(), limits::MAX_ANCHORS);
+        }
+        if let Some(l) = self
+            .gd
+            .size_anchors
+            .iter()
+            .find(|l| l.len() > limits::MAX_ANCHORS)
+        {
+            return too_many("gd.size_anchors", l.len(), limits::MAX_ANCHORS);
+        }
+        if self.gd.orientations_deg.len() > limits::MAX_ORIENTATIONS {
+            return too_many(
+                "gd.orientations_deg",
+                self.gd.orientations_deg.len(),
+                limits::MAX_ORIENTATIONS,
+            );
+        }
         let m = self.backbone.width_multiplier;
         if !(m.is_finite() && m > 0.0 && m <= 4.0) {
             return bad(
@@ -611,6 +667,22 @@ impl ModelConfig {
     }
 }
 
+/// Upper bounds of a configuration, generous for any network of this family (the paper's
+/// Darknet-53 has at most 8 blocks a stage, 31 classes, 3 anchors a scale, 4
+/// orientations); [`ModelConfig::validate`] refuses a configuration past them.
+pub mod limits {
+    /// Blocks (Darknet-53) or convolution pairs (Darknet-19) in one backbone stage.
+    pub const MAX_STAGE_DEPTH: usize = 64;
+    /// Object classes.
+    pub const MAX_CLASSES: usize = 1000;
+    /// Convolutions in the neck's set before each scale.
+    pub const MAX_NECK_CONVS: usize = 15;
+    /// Anchors of one OD scale, or size anchors of one GD scale.
+    pub const MAX_ANCHORS: usize = 16;
+    /// GD orientation anchors.
+    pub const MAX_ORIENTATIONS: usize = 36;
+}
+
 /// One GD anchor in network-input pixels.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GdAnchor {
@@ -625,6 +697,43 @@ pub struct GdAnchor {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sizes_past_the_limits_are_refused_quickly() {
+        let mut c = ModelConfig::vmrd_paper();
+        c.backbone.depth = Some(vec![1, 2, 100_000, 8, 4]);
+        let t = std::time::Instant::now();
+        let e = c.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("backbone.depth") && e.contains("limit of 64"),
+            "{e}"
+        );
+        assert!(crate::MultiTaskNet::new(&c, &crate::Device::flex()).is_err());
+        assert!(t.elapsed().as_secs_f64() < 1.0);
+        let mut c = ModelConfig::vmrd_paper();
+        c.gd.orientations_deg = vec![0.0; 1000];
+        let e = c.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("gd.orientations_deg") && e.contains("limit"),
+            "{e}"
+        );
+        let mut c = ModelConfig::vmrd_paper();
+        c.classes = (0..2000).map(|i| format!("c{i}")).collect();
+        assert!(
+            c.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("limit of 1000")
+        );
+        let mut c = ModelConfig::vmrd_paper();
+        c.neck.convs_per_scale = 10_001;
+        assert!(
+            c.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("limit of 15")
+        );
+    }
 
     #[test]
     fn paper_layout_matches_spec() {

@@ -37,8 +37,12 @@ pub struct WeightsInfo {
     pub tensors: BTreeMap<String, Vec<usize>>,
 }
 
+/// Largest weights file read, bytes (the paper-size VMRD network is about 250 MB in f32).
+pub const MAX_WEIGHTS_BYTES: u64 = 4 << 30;
+
 fn read_file(path: &Path) -> Result<Vec<u8>, ModelError> {
-    std::fs::read(path).map_err(|e| ModelError::weights(path, format!("cannot read weights: {e}")))
+    mtgrasp_data::bounded::read_limited(path, MAX_WEIGHTS_BYTES)
+        .map_err(|e| ModelError::weights(path, format!("cannot read weights: {}", e.message)))
 }
 
 fn parse_info(

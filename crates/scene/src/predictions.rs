@@ -167,6 +167,9 @@ impl PredictionRecord {
     }
 }
 
+/// Largest predictions file read, bytes.
+pub const MAX_PREDICTIONS_BYTES: u64 = 1 << 30;
+
 /// Reads a predictions file. Blank lines are skipped; any other line must be a valid
 /// record. Duplicate image ids are an error (a record per image).
 pub fn read_predictions(path: &Path) -> Result<Vec<PredictionRecord>, PredictionsError> {
@@ -175,7 +178,18 @@ pub fn read_predictions(path: &Path) -> Result<Vec<PredictionRecord>, Prediction
         message: e.to_string(),
     };
     let file = std::fs::File::open(path).map_err(io)?;
-    parse_predictions(std::io::BufReader::new(file), path)
+    // A bound on what is read at all, so that a link to an endless stream (or one endless
+    // line) cannot take all memory: 1 GiB holds about a million records.
+    let limit = MAX_PREDICTIONS_BYTES;
+    let mut reader = std::io::BufReader::new(std::io::Read::take(file, limit + 1));
+    let records = parse_predictions(&mut reader, path)?;
+    if reader.into_inner().limit() == 0 {
+        return Err(PredictionsError::Io {
+            path: path.to_path_buf(),
+            message: format!("larger than the limit of {limit} bytes for a predictions file"),
+        });
+    }
+    Ok(records)
 }
 
 /// Parses predictions from any reader; `path` names the source in errors.

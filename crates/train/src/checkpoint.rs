@@ -126,8 +126,8 @@ fn to_json<T: Serialize>(v: &T, path: &Path) -> Result<Vec<u8>, TrainError> {
 }
 
 fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, TrainError> {
-    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
-    serde_json::from_str(&text)
+    let bytes = mtgrasp_data::bounded::read_limited(path, mtgrasp_data::bounded::MAX_TEXT_BYTES)?;
+    serde_json::from_slice(&bytes)
         .map_err(|e| TrainError::file(path, format!("not a valid file: {e}")))
 }
 

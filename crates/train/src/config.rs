@@ -518,10 +518,14 @@ impl TrainConfig {
 
     /// Reads and parses a configuration file (see [`TrainConfig::from_toml`]).
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
+        let io = |message: String| ConfigError::Io {
             path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
+            message,
+        };
+        let bytes =
+            mtgrasp_data::bounded::read_limited(path, mtgrasp_data::bounded::MAX_TEXT_BYTES)
+                .map_err(|e| io(e.message))?;
+        let text = String::from_utf8(bytes).map_err(|e| io(format!("not UTF-8 text: {e}")))?;
         Self::from_toml(&text, path)
     }
 

@@ -239,6 +239,7 @@ pub fn train_cv(
                 stop: opts.stop.clone(),
                 quiet: opts.quiet,
                 on_step: None,
+                allow_config_change: false,
             },
         )?;
         if summary.outcome == Outcome::Interrupted {

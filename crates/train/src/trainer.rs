@@ -53,6 +53,9 @@ pub struct TrainOptions<'a> {
     pub quiet: bool,
     /// Called after every optimiser step.
     pub on_step: Option<StepHook<'a>>,
+    /// Resume even when the configuration differs from the run's in more than the epoch
+    /// count; the change is recorded in the run's `config-changes.txt`.
+    pub allow_config_change: bool,
 }
 
 impl Default for TrainOptions<'_> {
@@ -62,6 +65,7 @@ impl Default for TrainOptions<'_> {
             stop: Arc::new(AtomicBool::new(false)),
             quiet: false,
             on_step: None,
+            allow_config_change: false,
         }
     }
 }
@@ -317,6 +321,54 @@ fn check_resumable(
     Ok(())
 }
 
+/// The dotted keys whose values differ between two TOML tables (`a` the run's, `b` the
+/// new), each as `key: old -> new`.
+fn toml_differences(prefix: &str, a: &toml::Table, b: &toml::Table, out: &mut Vec<String>) {
+    let keys: std::collections::BTreeSet<&String> = a.keys().chain(b.keys()).collect();
+    for k in keys {
+        let name = if prefix.is_empty() {
+            k.clone()
+        } else {
+            format!("{prefix}.{k}")
+        };
+        match (a.get(k), b.get(k)) {
+            (Some(toml::Value::Table(x)), Some(toml::Value::Table(y))) => {
+                toml_differences(&name, x, y, out)
+            }
+            (x, y) if x == y => {}
+            (x, y) => {
+                let show = |v: Option<&toml::Value>| v.map_or("(none)".into(), |v| v.to_string());
+                out.push(format!("{name}: {} -> {}", show(x), show(y)));
+            }
+        }
+    }
+}
+
+/// The differences between the run's saved `config.toml` and `cfg`, apart from
+/// `train.epochs` (a resume may train longer) and the paths and switches that do not
+/// change what is trained (`train.device`, `train.progress`, `train.prefetch`).
+fn config_changes(out: &Path, cfg: &TrainConfig) -> Result<Vec<String>, TrainError> {
+    let path = out.join("config.toml");
+    let bytes = mtgrasp_data::bounded::read_limited(&path, mtgrasp_data::bounded::MAX_TEXT_BYTES)?;
+    let parse = |text: &str, what: &Path| -> Result<toml::Table, TrainError> {
+        text.parse::<toml::Table>()
+            .map_err(|e| TrainError::file(what, format!("not a TOML table: {e}")))
+    };
+    let saved = parse(&String::from_utf8_lossy(&bytes), &path)?;
+    let now_text = cfg.to_toml().map_err(|m| TrainError::file(&path, m))?;
+    let now = parse(&now_text, &path)?;
+    let mut diffs = Vec::new();
+    toml_differences("", &saved, &now, &mut diffs);
+    let ignored = [
+        "train.epochs",
+        "train.device",
+        "train.progress",
+        "train.prefetch",
+    ];
+    diffs.retain(|d| !ignored.iter().any(|k| d.starts_with(&format!("{k}:"))));
+    Ok(diffs)
+}
+
 /// The state of a run that has not trained yet.
 fn fresh_state(cfg: &TrainConfig, data: &SplitData) -> RunState {
     RunState {
@@ -358,6 +410,29 @@ fn start_or_resume(
         let net = MultiTaskNet::new(&cfg.model, device)?;
         Ok((net, fresh_optim, fresh_state(cfg, data)))
     }
+}
+
+/// Appends an accepted configuration change to the run's `config-changes.txt`.
+fn record_config_changes(out: &Path, changes: &[String]) -> Result<(), TrainError> {
+    let path = out.join("config-changes.txt");
+    let mut text = if path.is_file() {
+        String::from_utf8_lossy(&mtgrasp_data::bounded::read_limited(
+            &path,
+            mtgrasp_data::bounded::MAX_TEXT_BYTES,
+        )?)
+        .into_owned()
+    } else {
+        String::new()
+    };
+    let when = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    text.push_str(&format!(
+        "# resumed with --allow-config-change at unix time {when}\n{}\n",
+        changes.join("\n")
+    ));
+    mtgrasp_data::atomic::write_atomic_bytes(&path, text.as_bytes())?;
+    Ok(())
 }
 
 /// Writes the configuration in use and the split beside the checkpoints (every session
@@ -584,6 +659,21 @@ pub fn train(
         return Err(TrainError::Run(
             "the split leaves no training or no test image".into(),
         ));
+    }
+    if opts.resume && out.join("config.toml").is_file() {
+        let changes = config_changes(&out, cfg)?;
+        if !changes.is_empty() && !opts.allow_config_change {
+            return Err(TrainError::Run(format!(
+                "cannot resume {}: the configuration differs from the run's in more than \
+                 train.epochs:\n  {}\npass --allow-config-change to resume anyway (recorded \
+                 in config-changes.txt), or train into another folder",
+                out.display(),
+                changes.join("\n  ")
+            )));
+        }
+        if !changes.is_empty() {
+            record_config_changes(&out, &changes)?;
+        }
     }
     let device = device_from_name(&cfg.train.device)?.autodiff();
     let (net, optim, state) = start_or_resume(cfg, &data, &device, opts.resume)?;

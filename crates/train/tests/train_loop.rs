@@ -201,6 +201,7 @@ fn resume_and_interrupt_continue_the_same_run() {
                         flag.store(true, Ordering::SeqCst);
                     }
                 })),
+                allow_config_change: false,
             },
         )
         .unwrap();
@@ -241,14 +242,52 @@ fn refuses_what_it_cannot_continue() {
     // Nothing to resume.
     let e = run_error(&config(&d, &root.path().join("empty"), 1), resuming());
     assert!(e.contains("nothing to resume"), "{e}");
-    // Another model configuration: the weights refuse to load, naming the field.
+    // Another model configuration: refused with the difference shown, and even with
+    // --allow-config-change the weights refuse to load, naming the field.
     let mut other = config(&d, &out, 2);
     other.model.backbone.width_multiplier = 0.25;
     let e = run_error(&other, resuming());
     assert!(
+        e.contains("model.backbone.width_multiplier: 0.125 -> 0.25")
+            && e.contains("--allow-config-change"),
+        "{e}"
+    );
+    let saved = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    let e = run_error(
+        &other,
+        TrainOptions {
+            allow_config_change: true,
+            ..resuming()
+        },
+    );
+    assert!(
         e.contains("width_multiplier") && e.contains(MODEL_FILE),
         "{e}"
     );
+    // A refused resume never rewrites config.toml; a change of the validation schedule
+    // resumes only when allowed, and is recorded.
+    assert_eq!(
+        std::fs::read_to_string(out.join("config.toml")).unwrap(),
+        saved
+    );
+    let mut every = config(&d, &out, 2);
+    every.train.validate_every = 2;
+    let e = run_error(&every, resuming());
+    assert!(e.contains("train.validate_every: 1 -> 2"), "{e}");
+    {
+        let _g = INIT.lock().unwrap();
+        let r = run(
+            &every,
+            TrainOptions {
+                allow_config_change: true,
+                ..resuming()
+            },
+        )
+        .unwrap();
+        assert_eq!(r.state.epochs_done, 2);
+    }
+    let log = std::fs::read_to_string(out.join("config-changes.txt")).unwrap();
+    assert!(log.contains("train.validate_every: 1 -> 2"), "{log}");
     // Another seed changes the data order: refused.
     let mut other = config(&d, &out, 2);
     other.train.seed = 12;

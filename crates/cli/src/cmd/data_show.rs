@@ -29,6 +29,18 @@ pub struct ShowArgs {
 /// Runs `mtgrasp data show`: boxes with class names, grasp rectangles (opening edges red,
 /// jaw edges blue; negatives faint) and relation arrows from child to parent.
 pub fn run_show(a: ShowArgs) -> anyhow::Result<ExitCode> {
+    // The picture goes to a .png file only, so that a mistyped --out cannot replace a
+    // label file, an image of another format or a folder.
+    let png = a
+        .out
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("png"));
+    if !png || a.out.is_dir() {
+        anyhow::bail!(
+            "{}: --out must name a .png file for the picture",
+            a.out.display()
+        );
+    }
     let dataset = match a.format {
         Some(f) => Dataset::load_as(&a.dir, f.into()),
         None => Dataset::load(&a.dir),

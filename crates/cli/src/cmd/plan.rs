@@ -219,6 +219,24 @@ pub fn run_draw(a: DrawArgs) -> anyhow::Result<ExitCode> {
     if !a.images.is_dir() {
         bail!("{}: not a folder (--images)", a.images.display());
     }
+    if a.out.exists() && !a.out.is_dir() {
+        bail!(
+            "{}: --out must be a folder (this is a file)",
+            a.out.display()
+        );
+    }
+    let inside_images = ["", "JPEGImages"].iter().any(|sub| {
+        match (a.images.join(sub).canonicalize(), a.out.canonicalize()) {
+            (Ok(i), Ok(o)) => i == o,
+            _ => false,
+        }
+    });
+    if inside_images {
+        bail!(
+            "{}: --out is the image folder; the pictures would replace the images: choose another folder",
+            a.out.display()
+        );
+    }
     let style = DrawStyle::default();
     let bar = if records.len() > 1 {
         let bar = ProgressBar::new(records.len() as u64);

@@ -135,5 +135,16 @@ pub fn run(a: PredictArgs) -> anyhow::Result<ExitCode> {
         summary.predictions.display(),
         req.out.display()
     );
+    for (_, message) in &summary.failed {
+        eprintln!("error: {message}");
+    }
+    if !summary.failed.is_empty() {
+        eprintln!(
+            "{} of {} image(s) could not be predicted (listed above); the predictions file holds the others",
+            summary.failed.len(),
+            summary.failed.len() + n
+        );
+        return Ok(ExitCode::FAILURE);
+    }
     Ok(ExitCode::SUCCESS)
 }

@@ -43,6 +43,11 @@ pub struct TrainArgs {
     /// state, schedule and data order).
     #[arg(long)]
     pub resume: bool,
+    /// With --resume: continue even though the configuration differs from the run's in
+    /// more than `train.epochs` (the differences are recorded in the run's
+    /// `config-changes.txt`).
+    #[arg(long, requires = "resume")]
+    pub allow_config_change: bool,
     /// Overrides of the config file.
     #[command(flatten)]
     pub overrides: Overrides,
@@ -150,6 +155,7 @@ pub fn run_train(a: TrainArgs) -> anyhow::Result<ExitCode> {
             stop,
             quiet: a.overrides.quiet,
             on_step: None,
+            allow_config_change: a.allow_config_change,
         },
     )?;
     let s = &summary.state;
