@@ -8,11 +8,17 @@
 //! error (see [`Severity`]); warnings are listed but not fatal.
 //!
 //! Checks after loading (besides those of [`crate::cornell`] and [`crate::vmrd`]):
-//! - errors: an image or depth file that does not decode; a depth image of another size
-//!   than its image;
+//! - errors: an image or depth file that does not decode; a JPEG without its end-of-image
+//!   marker (a truncated file that decoders fill in silently); an empty depth file; a
+//!   depth image of another size than its image; coordinates absurdly far outside the
+//!   image (more than [`ABSURD_FACTOR`] image sizes away); a cycle in an annotation's
+//!   "lies on" relations; an id in both the `trainval` and `test` image sets;
 //! - warnings: an image whose size differs from the annotation's `<size>`; a box or a
-//!   grasp centre outside the image; a zero-size grasp rectangle; a VMRD object without
-//!   any grasp is only counted.
+//!   grasp centre outside the image; a zero-size grasp rectangle; a depth image without a
+//!   single valid pixel; a VMRD object without any grasp is only counted.
+//!
+//! Every check is linear in the objects and grasps of a sample (whose numbers the loaders
+//! bound: [`crate::vmrd::MAX_OBJECTS_PER_IMAGE`], [`crate::vmrd::MAX_GRASPS_PER_FILE`]).
 
 use crate::report::{DroppedRects, LoadReport, Problem, Severity};
 use crate::{DataError, Dataset, DatasetFormat, Sample};
@@ -347,7 +353,96 @@ impl CheckReport {
     }
 }
 
+/// Coordinates more than this many image sizes outside the image are errors, not warnings:
+/// no labelling tool writes them, and they make area-based metrics meaningless.
+pub const ABSURD_FACTOR: f64 = 10.0;
+
+/// A JPEG file must end with the end-of-image marker `FF D9` (a few padding bytes after it
+/// are tolerated); `None` when it does, else the problem.
+fn truncated_jpeg(path: &Path) -> Option<DataError> {
+    let ext = path.extension()?.to_string_lossy().to_ascii_lowercase();
+    if ext != "jpg" && ext != "jpeg" {
+        return None;
+    }
+    use std::io::{Read, Seek, SeekFrom};
+    let mut f = std::fs::File::open(path).ok()?;
+    let len = f.metadata().ok()?.len();
+    let tail = len.min(64);
+    f.seek(SeekFrom::Start(len - tail)).ok()?;
+    let mut buf = Vec::with_capacity(tail as usize);
+    f.take(tail).read_to_end(&mut buf).ok()?;
+    let ends = buf.windows(2).any(|w| w == [0xFF, 0xD9]);
+    (!ends).then(|| {
+        DataError::file(
+            path,
+            "truncated JPEG: no end-of-image marker (FF D9) at the end of the file",
+        )
+    })
+}
+
+/// The ids of the objects that take part in a cycle of "lies on" links (parents), if any.
+fn relation_cycle(s: &Sample) -> Option<Vec<u32>> {
+    let index: BTreeMap<u32, usize> = s
+        .objects
+        .iter()
+        .enumerate()
+        .map(|(i, o)| (o.index, i))
+        .collect();
+    // Iterative depth-first search over parent links: 0 = new, 1 = on the path, 2 = done.
+    let mut state = vec![0u8; s.objects.len()];
+    for start in 0..s.objects.len() {
+        if state[start] != 0 {
+            continue;
+        }
+        let mut stack: Vec<(usize, usize)> = vec![(start, 0)];
+        state[start] = 1;
+        while let Some(&mut (node, ref mut next)) = stack.last_mut() {
+            let parents = &s.objects[node].parents;
+            if *next < parents.len() {
+                let p = parents[*next];
+                *next += 1;
+                let Some(&j) = index.get(&p) else { continue };
+                match state[j] {
+                    0 => {
+                        state[j] = 1;
+                        stack.push((j, 0));
+                    }
+                    1 => {
+                        let from = stack.iter().position(|&(n, _)| n == j).unwrap_or(0);
+                        return Some(
+                            stack[from..]
+                                .iter()
+                                .map(|&(n, _)| s.objects[n].index)
+                                .collect(),
+                        );
+                    }
+                    _ => {}
+                }
+            } else {
+                state[node] = 2;
+                stack.pop();
+            }
+        }
+    }
+    None
+}
+
 fn check_sample(root: &Path, s: &Sample, opts: &CheckOptions, problems: &mut Vec<Problem>) {
+    if let Some(cycle) = relation_cycle(s) {
+        let text: Vec<String> = cycle.iter().map(u32::to_string).collect();
+        problems.push(Problem::error(DataError::file(
+            crate::vmrd::annotation_path(root, &s.id),
+            format!(
+                "the relations form a cycle: object {} lies (through its fathers) on itself",
+                text.join(" on ")
+            ),
+        )));
+    }
+    if opts.decode_images
+        && let Some(e) = truncated_jpeg(&s.image_path)
+    {
+        problems.push(Problem::error(e));
+    }
     let size = if opts.decode_images {
         match crate::image_io::load_rgb(&s.image_path) {
             Ok(img) => Some(img.dimensions()),
@@ -379,8 +474,16 @@ fn check_sample(root: &Path, s: &Sample, opts: &CheckOptions, problems: &mut Vec
     if opts.decode_images
         && let Some(dp) = &s.depth_path
     {
+        let empty = std::fs::metadata(dp).is_ok_and(|m| m.len() == 0);
         match crate::image_io::load_depth(dp) {
+            _ if empty => problems.push(Problem::error(DataError::file(dp, "empty depth file"))),
             Ok(d) => {
+                if !d.data.iter().any(|v| v.is_finite() && *v > 0.0) {
+                    problems.push(Problem::warning(DataError::file(
+                        dp,
+                        "the depth image has no valid pixel (all zero or NaN)",
+                    )));
+                }
                 if let Some((w, h)) = size
                     && (d.width, d.height) != (w, h)
                 {
@@ -397,6 +500,32 @@ fn check_sample(root: &Path, s: &Sample, opts: &CheckOptions, problems: &mut Vec
         return;
     };
     let (xmax, ymax) = (f64::from(w) - 1.0, f64::from(h) - 1.0);
+    let (fw, fh) = (f64::from(w), f64::from(h));
+    let absurd = |x: f64, y: f64| {
+        x < -ABSURD_FACTOR * fw
+            || x > (1.0 + ABSURD_FACTOR) * fw
+            || y < -ABSURD_FACTOR * fh
+            || y > (1.0 + ABSURD_FACTOR) * fh
+    };
+    let absurd_objects = s
+        .objects
+        .iter()
+        .filter(|o| absurd(o.bbox.xmin, o.bbox.ymin) || absurd(o.bbox.xmax, o.bbox.ymax))
+        .count();
+    let absurd_grasps = s
+        .grasps
+        .iter()
+        .filter(|g| g.corners.iter().any(|p| absurd(p.x, p.y)))
+        .count();
+    if absurd_objects + absurd_grasps > 0 {
+        problems.push(Problem::error(DataError::file(
+            &s.image_path,
+            format!(
+                "{absurd_objects} box(es) and {absurd_grasps} grasp(s) of {} have coordinates more than {ABSURD_FACTOR} image sizes outside the {w}x{h} image",
+                s.id
+            ),
+        )));
+    }
     for o in &s.objects {
         let b = &o.bbox;
         if b.xmin < 0.0 || b.ymin < 0.0 || b.xmax > xmax || b.ymax > ymax {
@@ -433,6 +562,33 @@ fn check_sample(root: &Path, s: &Sample, opts: &CheckOptions, problems: &mut Vec
     }
 }
 
+/// An id listed in both `trainval` and `test` would be trained on and scored: an error.
+fn check_image_sets(root: &Path, problems: &mut Vec<Problem>) {
+    let (Ok(trainval), Ok(test)) = (
+        crate::vmrd::read_image_set(root, "trainval"),
+        crate::vmrd::read_image_set(root, "test"),
+    ) else {
+        return; // a missing or broken set is reported by the loader
+    };
+    let trainval: BTreeSet<&String> = trainval.iter().collect();
+    let both: Vec<&str> = test
+        .iter()
+        .filter(|id| trainval.contains(id))
+        .map(String::as_str)
+        .collect();
+    if !both.is_empty() {
+        let shown: Vec<&str> = both.iter().take(5).copied().collect();
+        problems.push(Problem::error(DataError::file(
+            crate::vmrd::image_set_path(root, "test"),
+            format!(
+                "{} id(s) are in both trainval and test (e.g. {})",
+                both.len(),
+                shown.join(", ")
+            ),
+        )));
+    }
+}
+
 /// Validates a data set folder (format detected when `format` is `None`) and summarises
 /// it. `Err` only when the folder cannot be read or its format not recognised; every
 /// problem inside is in the report.
@@ -452,6 +608,9 @@ pub fn check(
     let mut problems = Vec::new();
     for s in &report.dataset.samples {
         check_sample(root, s, opts, &mut problems);
+    }
+    if format == DatasetFormat::Vmrd {
+        check_image_sets(root, &mut problems);
     }
     let summary = DatasetSummary::new(&report.dataset, Some(&report));
     let mut all = report.problems;

@@ -176,3 +176,52 @@ fn per_sample_writer_with_images() {
     orphan.grasps[0].object = Some(9);
     assert!(vmrd::write_sample(out.path(), &orphan, &ds.classes).is_err());
 }
+
+/// `data check` catches what the loaders let through: a truncated JPEG, a relation cycle,
+/// an id in both image sets, an empty depth file and absurd coordinates.
+#[test]
+fn check_reports_truncated_images_cycles_shared_ids_empty_depth_and_absurd_coordinates() {
+    let dir = fixture_copy("vmrd", &[]);
+    let root = dir.path();
+    let clean = mtgrasp_data::check::check(root, None, &CheckOptions::default()).unwrap();
+    assert!(!clean.is_broken(), "{:?}", clean.problems);
+    // 00001: the box also lies on the apple that lies on it.
+    let xml_path = root.join("Annotations/00001.xml");
+    let xml = std::fs::read_to_string(&xml_path).unwrap();
+    let xml = xml.replacen("<father/>", "<father><num>2</num></father>", 1);
+    let xml = xml.replacen("<children/>", "<children><num>1</num></children>", 1);
+    std::fs::write(&xml_path, xml).unwrap();
+    // 00002's JPEG cut in half; 00002's depth emptied.
+    let jpg = root.join("JPEGImages/00002.jpg");
+    let bytes = std::fs::read(&jpg).unwrap();
+    std::fs::write(&jpg, &bytes[..bytes.len() / 2]).unwrap();
+    std::fs::write(root.join("Depth/00002.png"), b"").unwrap();
+    // 00003 in both sets, and a grasp a kilometre away.
+    std::fs::write(
+        root.join("ImageSets/Main/trainval.txt"),
+        "00001\n00002\n00003\n",
+    )
+    .unwrap();
+    let grasps = root.join("Grasps/00003.txt");
+    let mut g = std::fs::read_to_string(&grasps).unwrap();
+    let obj = g
+        .lines()
+        .next()
+        .unwrap()
+        .split_whitespace()
+        .nth(8)
+        .unwrap()
+        .to_string();
+    g.push_str(&format!("1e6 1e6 1e6 2e6 2e6 2e6 2e6 1e6 {obj}\n"));
+    std::fs::write(&grasps, g).unwrap();
+    let t = std::time::Instant::now();
+    let report = mtgrasp_data::check::check(root, None, &CheckOptions::default()).unwrap();
+    assert!(t.elapsed().as_secs_f64() < 5.0);
+    let errors: Vec<String> = report.errors().map(|p| p.to_string()).collect();
+    let has = |what: &str| errors.iter().any(|e| e.contains(what));
+    assert!(has("cycle"), "{errors:?}");
+    assert!(has("truncated JPEG"), "{errors:?}");
+    assert!(has("empty depth file"), "{errors:?}");
+    assert!(has("in both trainval and test"), "{errors:?}");
+    assert!(has("image sizes outside"), "{errors:?}");
+}

@@ -158,6 +158,10 @@ fn parse_size(
     }
 }
 
+/// Most objects one annotation may hold (VMRD has at most 5): the per-object checks
+/// compare an object with those before it, so this bounds their cost.
+pub const MAX_OBJECTS_PER_IMAGE: usize = 1000;
+
 /// Every `<object>` of the root in file order, each index checked against the objects
 /// before it.
 fn parse_objects(
@@ -170,6 +174,13 @@ fn parse_objects(
         .children()
         .filter(|c| c.is_element() && c.tag_name().name() == "object")
     {
+        if objects.len() >= MAX_OBJECTS_PER_IMAGE {
+            return Err(DataError::at_line(
+                xml.path,
+                xml.line(obj),
+                format!("more than the limit of {MAX_OBJECTS_PER_IMAGE} objects in one annotation"),
+            ));
+        }
         let parsed = parse_object(xml, obj, warnings)?;
         check_object_ids(xml, &objects, &parsed)?;
         objects.push(parsed);

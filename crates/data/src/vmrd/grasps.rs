@@ -15,6 +15,9 @@ pub struct GraspFile {
     pub dropped_nan_lines: Vec<usize>,
 }
 
+/// Most grasps one grasp file may hold (VMRD has a few dozen an image).
+pub const MAX_GRASPS_PER_FILE: usize = 100_000;
+
 /// Parses a grasp file: one grasp per line, `x1 y1 ... x4 y4 OBJ_INDEX`, extra tokens
 /// ignored. When `objects` is given, OBJ_INDEX must be one of them (an error at the line
 /// otherwise). `path` names the file in errors.
@@ -24,7 +27,16 @@ pub fn parse_grasps(
     objects: Option<&[ObjectAnn]>,
 ) -> Result<GraspFile, DataError> {
     let mut out = GraspFile::default();
+    let known: Option<std::collections::BTreeSet<u32>> =
+        objects.map(|objs| objs.iter().map(|o| o.index).collect());
     for (line, content) in content_lines(text) {
+        if out.grasps.len() + out.dropped_nan_lines.len() >= MAX_GRASPS_PER_FILE {
+            return Err(DataError::at_line(
+                path,
+                line,
+                format!("more than the limit of {MAX_GRASPS_PER_FILE} grasps in one file"),
+            ));
+        }
         let tokens = fields(content, 9.., path, line, |n| {
             format!(
                 "truncated grasp line: expected 8 coordinates and an object index, found {n} fields"
@@ -43,8 +55,8 @@ pub fn parse_grasps(
             }
         }
         let object = parse_index(tokens[8], path, line, "object index")?;
-        if let Some(objs) = objects
-            && !objs.iter().any(|o| o.index == object)
+        if let Some(known) = &known
+            && !known.contains(&object)
         {
             return Err(DataError::at_line(
                 path,

@@ -56,8 +56,10 @@ mod image_sets;
 mod read;
 mod write;
 
-pub use annotation::{Annotation, annotation_xml, parse_annotation, read_annotation};
-pub use grasps::{GraspFile, grasps_text, parse_grasps, read_grasps};
+pub use annotation::{
+    Annotation, MAX_OBJECTS_PER_IMAGE, annotation_xml, parse_annotation, read_annotation,
+};
+pub use grasps::{GraspFile, MAX_GRASPS_PER_FILE, grasps_text, parse_grasps, read_grasps};
 pub use image_sets::{ImageSet, image_set_names, parse_image_set, read_image_set, write_image_set};
 pub use read::{load, load_checked};
 pub use write::{write_dataset, write_images, write_sample};
