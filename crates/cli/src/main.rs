@@ -33,6 +33,8 @@ enum Command {
     TrainCv(cmd::train::TrainCvArgs),
     /// Run a trained network on images: predictions file, pictures, pick plan.
     Predict(cmd::predict::PredictArgs),
+    /// Serve the network over HTTP next to a robot: metric grasp poses from RGB-D frames.
+    Serve(cmd::serve::ServeArgs),
     /// Simulate piles of objects and write a labelled data set.
     Synth(cmd::synth::SynthArgs),
     /// The whole pipeline on built-in synthetic data: synth, train, predict, eval, plan.
@@ -49,6 +51,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         Command::Train(a) => cmd::train::run_train(a),
         Command::TrainCv(a) => cmd::train::run_train_cv(a),
         Command::Predict(a) => cmd::predict::run(a),
+        Command::Serve(a) => cmd::serve::run(a),
         Command::Synth(a) => cmd::synth::run(a),
         Command::Demo(a) => cmd::demo::run(a),
     }

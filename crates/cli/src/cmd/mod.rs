@@ -7,6 +7,7 @@ pub mod demo;
 pub mod eval;
 pub mod plan;
 pub mod predict;
+pub mod serve;
 pub mod synth;
 pub mod train;
 

@@ -1,0 +1,82 @@
+//! `mtgrasp serve`: the robot service. It parses the flags and starts
+//! `mtgrasp_serve`; the server is in that crate.
+
+use clap::Args;
+use mtgrasp_scene::PostprocessConfig;
+use mtgrasp_serve::{Limits, ServeConfig};
+use std::io::Write;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+/// Arguments of `mtgrasp serve`.
+#[derive(Args)]
+pub struct ServeArgs {
+    /// Weights: a `.safetensors` file, a checkpoint folder, or a training output folder.
+    #[arg(long, value_name = "DIR_OR_FILE")]
+    pub weights: PathBuf,
+    /// Address to listen on (loopback by default; port 0 picks a free port, printed).
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    pub addr: SocketAddr,
+    /// burn backend: flex (CPU), cuda, cuda:N, wgpu.
+    #[arg(long, default_value = "flex")]
+    pub device: String,
+    /// Requests run together in one forward pass, at most.
+    #[arg(long, default_value_t = 1)]
+    pub max_batch: usize,
+    /// Largest request body in bytes (413 beyond it).
+    #[arg(long, default_value_t = Limits::default().max_body_bytes)]
+    pub max_body: usize,
+    /// Largest image side in pixels, read from the header before decoding (413 beyond).
+    #[arg(long, default_value_t = Limits::default().max_image_side)]
+    pub max_image_side: u32,
+    /// Largest image area in pixels (413 beyond it).
+    #[arg(long, default_value_t = Limits::default().max_pixels)]
+    pub max_pixels: u64,
+    /// Detection requests admitted at once; one more gets 503 with Retry-After.
+    #[arg(long, default_value_t = Limits::default().max_queue)]
+    pub max_queue: usize,
+    /// Per-request timeout in seconds (504 beyond it).
+    #[arg(long, default_value_t = Limits::default().timeout.as_secs_f64())]
+    pub timeout: f64,
+    /// Keep objects whose score is above this (the answer shows those above min_score).
+    #[arg(long, default_value_t = PostprocessConfig::default().object_score_threshold)]
+    pub object_threshold: f32,
+    /// Keep grasps whose score is above this.
+    #[arg(long, default_value_t = PostprocessConfig::default().grasp_score_threshold)]
+    pub grasp_threshold: f32,
+}
+
+/// Runs `mtgrasp serve` until SIGTERM or Ctrl-C (requests in flight are finished).
+pub fn run(a: ServeArgs) -> anyhow::Result<ExitCode> {
+    if !(a.timeout.is_finite() && a.timeout > 0.0) {
+        anyhow::bail!("--timeout must be a positive number of seconds");
+    }
+    let postprocess = PostprocessConfig {
+        object_score_threshold: a.object_threshold,
+        grasp_score_threshold: a.grasp_threshold,
+        ..PostprocessConfig::default()
+    };
+    let cfg = ServeConfig {
+        addr: a.addr,
+        device: a.device,
+        postprocess,
+        max_batch: a.max_batch,
+        limits: Limits {
+            max_body_bytes: a.max_body,
+            max_image_side: a.max_image_side,
+            max_pixels: a.max_pixels,
+            max_queue: a.max_queue,
+            timeout: Duration::from_secs_f64(a.timeout),
+        },
+        handle_signals: true,
+        ..ServeConfig::new(a.weights)
+    };
+    let server = mtgrasp_serve::start(cfg)?;
+    println!("listening on {}", server.url());
+    let _ = std::io::stdout().flush();
+    server.wait()?;
+    println!("stopped");
+    Ok(ExitCode::SUCCESS)
+}

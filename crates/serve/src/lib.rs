@@ -1,0 +1,40 @@
+//! The mtgrasp robot service, and nothing else: a long-lived HTTP server (axum + tokio)
+//! that loads a trained network once and answers RGB-D frames with the objects, their
+//! "lies on" relations, the pick plan for a target and, for each object's paired grasp,
+//! the image rectangle and the metric 6-DoF gripper pose in the camera frame and the
+//! robot's base frame (`mtgrasp serve`).
+//!
+//! It leaves inference to `mtgrasp-infer`, post-processing and planning to
+//! `mtgrasp-scene`, the pixel-to-pose function to [`mtgrasp_geometry::camera::grasp_pose`]
+//! and image decoding to `mtgrasp-data`; it never links training code.
+//!
+//! # Endpoints
+//! - `POST /v1/detect`: JSON (images base64) or `multipart/form-data` ([`api`]).
+//! - `GET /healthz`, `GET /v1/model`, `GET /metrics` (Prometheus text),
+//!   `GET /openapi.json` (OpenAPI 3.0, [`openapi`]), `GET /` (the viewer page).
+//!
+//! # Decisions
+//! - Inference is CPU-bound, so it runs on one dedicated worker thread that owns the
+//!   network, never on the async runtime; decoding and input preparation run on tokio's
+//!   blocking pool. Admission is a bounded counter ([`Limits::max_queue`]): a request
+//!   beyond it gets 503 with `Retry-After`, so memory stays bounded.
+//! - The worker takes up to [`ServeConfig::max_batch`] waiting requests into one forward
+//!   pass (default 1: on a 2-core CPU batching does not pay, see the README's numbers).
+//! - Every bad input is a 4xx with `{"error": {"status", "field", "message"}}`; image
+//!   sizes are read from the headers and checked before anything is decoded.
+//! - Frames and units are those of [`mtgrasp_geometry::camera`] (OpenCV camera frame,
+//!   metres, `camera_to_robot` = the camera's pose in the robot base frame).
+
+pub mod api;
+pub mod client;
+mod decode;
+mod error;
+mod metrics;
+pub mod openapi;
+mod server;
+mod worker;
+
+pub use api::{DetectRequest, DetectResponse, DetectedObject, ModelInfo, TimingsMs};
+pub use client::{Client, ClientError, HttpResponse};
+pub use error::{ApiError, ServeError};
+pub use server::{Limits, RunningServer, ServeConfig, start};

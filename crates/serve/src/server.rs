@@ -1,0 +1,721 @@
+//! The HTTP server: configuration and limits, the routes, the detection handler, start and
+//! graceful shutdown.
+
+use crate::api::{DetectResponse, DetectedObject, ModelInfo, Parsed, Raw, RawFields, TimingsMs};
+use crate::metrics::{self, Metrics};
+use crate::worker::{self, Job};
+use crate::{ApiError, ServeError, decode};
+use axum::Router;
+use axum::body::{Body, Bytes};
+use axum::extract::{DefaultBodyLimit, FromRequest, Multipart, Request, State};
+use axum::http::{HeaderMap, StatusCode, header};
+use axum::middleware::{self as mw, Next};
+use axum::response::{Html, IntoResponse, Response};
+use axum::routing::{get, post};
+use mtgrasp_data::DepthImage;
+use mtgrasp_geometry::BBox;
+use mtgrasp_geometry::camera::{DepthView, GraspDepthConfig, grasp_pose};
+use mtgrasp_model::{InputTransform, ModelConfig, prepare_chw};
+use mtgrasp_scene::{ConfidentView, PostprocessConfig, Scene, Target, plan_pick};
+use serde_json::json;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+use tokio::sync::{mpsc, oneshot};
+
+/// The server's limits (each a `mtgrasp serve` flag).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Limits {
+    /// Largest request body, bytes (413 beyond it). Default 32 MiB.
+    pub max_body_bytes: usize,
+    /// Largest image side, pixels, read from the header before decoding (413 beyond it).
+    /// Default 4096.
+    pub max_image_side: u32,
+    /// Largest image area, pixels (413 beyond it). Default 16 Mi.
+    pub max_pixels: u64,
+    /// Detection requests admitted at once (decoding, queued or in the network); one
+    /// more gets 503 with `Retry-After`. Default 8.
+    pub max_queue: usize,
+    /// Longest a detection request may take once its body is read (504 beyond it).
+    /// Default 30 s.
+    pub timeout: Duration,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Self {
+            max_body_bytes: 32 << 20,
+            max_image_side: 4096,
+            max_pixels: 16 << 20,
+            max_queue: 8,
+            timeout: Duration::from_secs(30),
+        }
+    }
+}
+
+/// Everything `mtgrasp serve` needs.
+#[derive(Debug, Clone)]
+pub struct ServeConfig {
+    /// A weights file, a checkpoint folder or a run folder.
+    pub weights: PathBuf,
+    /// Where to listen (loopback by default; port 0 picks a free one).
+    pub addr: SocketAddr,
+    /// burn backend name (`flex`, `cuda`, `wgpu`).
+    pub device: String,
+    /// The network's post-processing.
+    pub postprocess: PostprocessConfig,
+    /// Requests per forward pass, at most.
+    pub max_batch: usize,
+    /// The limits.
+    pub limits: Limits,
+    /// Stop on SIGTERM / Ctrl-C (the command line); tests stop through the handle.
+    pub handle_signals: bool,
+}
+
+impl ServeConfig {
+    /// A configuration with the defaults, on `127.0.0.1:8080`.
+    pub fn new(weights: impl Into<PathBuf>) -> Self {
+        Self {
+            weights: weights.into(),
+            addr: SocketAddr::from(([127, 0, 0, 1], 8080)),
+            device: "flex".into(),
+            postprocess: PostprocessConfig::default(),
+            max_batch: 1,
+            limits: Limits::default(),
+            handle_signals: false,
+        }
+    }
+
+    fn validate(&self) -> Result<(), ServeError> {
+        let l = &self.limits;
+        if self.max_batch == 0 || self.max_batch > 64 {
+            return Err(ServeError::Config("--max-batch must be in 1..=64".into()));
+        }
+        if l.max_queue == 0 || l.max_queue > 4096 {
+            return Err(ServeError::Config("--max-queue must be in 1..=4096".into()));
+        }
+        if l.max_body_bytes < 1024 {
+            return Err(ServeError::Config(
+                "--max-body must be at least 1 KiB".into(),
+            ));
+        }
+        if l.max_image_side == 0 || l.max_pixels == 0 {
+            return Err(ServeError::Config("image limits must be positive".into()));
+        }
+        if l.timeout.is_zero() {
+            return Err(ServeError::Config("--timeout must be positive".into()));
+        }
+        self.postprocess
+            .validate()
+            .map_err(|e| ServeError::Config(e.to_string()))
+    }
+}
+
+struct AppState {
+    jobs: mpsc::Sender<Job>,
+    config: ModelConfig,
+    info: ModelInfo,
+    limits: Limits,
+    metrics: Metrics,
+    admitted: AtomicU64,
+}
+
+/// A running server: its address, and how to stop it.
+pub struct RunningServer {
+    addr: SocketAddr,
+    stop: Option<oneshot::Sender<()>>,
+    thread: Option<JoinHandle<Result<(), ServeError>>>,
+}
+
+impl RunningServer {
+    /// The address it listens on.
+    pub fn addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// `http://ADDR`.
+    pub fn url(&self) -> String {
+        format!("http://{}", self.addr)
+    }
+
+    /// Stops accepting connections, finishes the requests in flight, stops the network
+    /// worker and returns.
+    pub fn shutdown(mut self) -> Result<(), ServeError> {
+        if let Some(s) = self.stop.take() {
+            let _ = s.send(());
+        }
+        self.join()
+    }
+
+    /// Waits until the server stops (on SIGTERM or Ctrl-C with
+    /// [`ServeConfig::handle_signals`]).
+    pub fn wait(mut self) -> Result<(), ServeError> {
+        self.join()
+    }
+
+    fn join(&mut self) -> Result<(), ServeError> {
+        match self.thread.take() {
+            Some(t) => t
+                .join()
+                .map_err(|_| ServeError::Io("the server thread panicked".into()))?,
+            None => Ok(()),
+        }
+    }
+}
+
+impl Drop for RunningServer {
+    fn drop(&mut self) {
+        if let Some(s) = self.stop.take() {
+            let _ = s.send(());
+        }
+        let _ = self.join();
+    }
+}
+
+/// Loads the network, binds the address and serves on background threads; returns once
+/// the server accepts connections.
+pub fn start(cfg: ServeConfig) -> Result<RunningServer, ServeError> {
+    cfg.validate()?;
+    let listener = std::net::TcpListener::bind(cfg.addr).map_err(|e| ServeError::Bind {
+        addr: cfg.addr.to_string(),
+        message: e.to_string(),
+    })?;
+    let addr = listener
+        .local_addr()
+        .map_err(|e| ServeError::Io(e.to_string()))?;
+    listener
+        .set_nonblocking(true)
+        .map_err(|e| ServeError::Io(e.to_string()))?;
+    let w = worker::spawn(
+        &cfg.weights,
+        &cfg.device,
+        cfg.postprocess.clone(),
+        cfg.max_batch,
+        cfg.limits.max_queue,
+    )?;
+    let info = ModelInfo {
+        weights: w.weights.display().to_string(),
+        backend: cfg.device.clone(),
+        classes: w.config.classes.clone(),
+        input_size: w.config.input.size,
+        input_mode: format!("{:?}", w.config.input.mode),
+        needs_depth: w.config.input.mode.needs_depth(),
+        max_batch: cfg.max_batch,
+        config: serde_json::to_value(&w.config).unwrap_or_default(),
+        postprocess: serde_json::to_value(&cfg.postprocess).unwrap_or_default(),
+        limits: json!({
+            "max_body_bytes": cfg.limits.max_body_bytes,
+            "max_image_side": cfg.limits.max_image_side,
+            "max_pixels": cfg.limits.max_pixels,
+            "max_queue": cfg.limits.max_queue,
+            "timeout_s": cfg.limits.timeout.as_secs_f64(),
+        }),
+        version: env!("CARGO_PKG_VERSION").to_string(),
+    };
+    let state = Arc::new(AppState {
+        jobs: w.jobs,
+        config: w.config,
+        info,
+        limits: cfg.limits.clone(),
+        metrics: Metrics::default(),
+        admitted: AtomicU64::new(0),
+    });
+    let worker_thread = w.thread;
+    let (stop_tx, stop_rx) = oneshot::channel::<()>();
+    let signals = cfg.handle_signals;
+    let thread = std::thread::Builder::new()
+        .name("mtgrasp-serve".into())
+        .spawn(move || -> Result<(), ServeError> {
+            let rt = tokio::runtime::Builder::new_multi_thread()
+                .worker_threads(2)
+                .enable_all()
+                .build()
+                .map_err(|e| ServeError::Io(e.to_string()))?;
+            let res = rt.block_on(async move {
+                let listener = tokio::net::TcpListener::from_std(listener)
+                    .map_err(|e| ServeError::Io(e.to_string()))?;
+                let app = router(state);
+                axum::serve(listener, app)
+                    .with_graceful_shutdown(stop_signal(stop_rx, signals))
+                    .await
+                    .map_err(|e| ServeError::Io(e.to_string()))
+            });
+            // Every handle on the queue is gone with the runtime: the worker ends.
+            rt.shutdown_timeout(Duration::from_secs(5));
+            let _ = worker_thread.join();
+            res
+        })
+        .map_err(|e| ServeError::Io(e.to_string()))?;
+    Ok(RunningServer {
+        addr,
+        stop: Some(stop_tx),
+        thread: Some(thread),
+    })
+}
+
+async fn stop_signal(stop: oneshot::Receiver<()>, signals: bool) {
+    if !signals {
+        let _ = stop.await;
+        return;
+    }
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = stop => {}
+                    _ = term.recv() => {}
+                    _ = tokio::signal::ctrl_c() => {}
+                }
+            }
+            Err(_) => {
+                tokio::select! {
+                    _ = stop => {}
+                    _ = tokio::signal::ctrl_c() => {}
+                }
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        tokio::select! {
+            _ = stop => {}
+            _ = tokio::signal::ctrl_c() => {}
+        }
+    }
+}
+
+fn router(state: Arc<AppState>) -> Router {
+    Router::new()
+        .route("/", get(viewer))
+        .route("/healthz", get(healthz))
+        .route("/metrics", get(metrics_text))
+        .route("/openapi.json", get(openapi))
+        .route("/v1/model", get(model))
+        .route("/v1/detect", post(detect))
+        .fallback(not_found)
+        .method_not_allowed_fallback(method_not_allowed)
+        .layer(DefaultBodyLimit::max(state.limits.max_body_bytes))
+        .layer(mw::from_fn_with_state(state.clone(), track))
+        .with_state(state)
+}
+
+async fn track(State(st): State<Arc<AppState>>, req: Request, next: Next) -> Response {
+    let route = metrics::route(req.uri().path());
+    let t = Instant::now();
+    let r = next.run(req).await;
+    st.metrics.record(route, r.status().as_u16(), t.elapsed());
+    r
+}
+
+async fn viewer() -> Html<&'static str> {
+    Html(include_str!("viewer.html"))
+}
+
+async fn healthz() -> Response {
+    axum::Json(json!({"status": "ok"})).into_response()
+}
+
+async fn model(State(st): State<Arc<AppState>>) -> Response {
+    axum::Json(st.info.clone()).into_response()
+}
+
+async fn metrics_text(State(st): State<Arc<AppState>>) -> Response {
+    (
+        [(
+            header::CONTENT_TYPE,
+            "text/plain; version=0.0.4; charset=utf-8",
+        )],
+        st.metrics.render(),
+    )
+        .into_response()
+}
+
+async fn openapi() -> Response {
+    axum::Json(crate::openapi::document()).into_response()
+}
+
+async fn not_found() -> ApiError {
+    ApiError::new(
+        StatusCode::NOT_FOUND,
+        None,
+        "no such route; see /openapi.json",
+    )
+}
+
+async fn method_not_allowed() -> ApiError {
+    ApiError::new(
+        StatusCode::METHOD_NOT_ALLOWED,
+        None,
+        "method not allowed on this route; see /openapi.json",
+    )
+}
+
+/// Decrements the admission counter when a request is done, however it ends.
+struct Admission<'a>(&'a AppState);
+
+impl Drop for Admission<'_> {
+    fn drop(&mut self) {
+        self.0.admitted.fetch_sub(1, Ordering::AcqRel);
+        self.0.metrics.in_flight.fetch_sub(1, Ordering::Relaxed);
+    }
+}
+
+fn too_large(limit: usize) -> ApiError {
+    ApiError::new(
+        StatusCode::PAYLOAD_TOO_LARGE,
+        Some("body"),
+        format!("the request body is larger than {limit} bytes (--max-body)"),
+    )
+}
+
+async fn detect(State(st): State<Arc<AppState>>, req: Request) -> Result<Response, ApiError> {
+    let t0 = Instant::now();
+    let limit = st.limits.max_body_bytes;
+    let (parts, body) = req.into_parts();
+    let declared = parts
+        .headers
+        .get(header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse::<u64>().ok());
+    if declared.is_some_and(|n| n > limit as u64) {
+        return Err(too_large(limit));
+    }
+    let bytes = axum::body::to_bytes(body, limit).await.map_err(|e| {
+        if e.to_string().contains("length limit") {
+            too_large(limit)
+        } else {
+            ApiError::field("body", format!("cannot read the request body: {e}"))
+        }
+    })?;
+    let fields = read_fields(&parts.headers, parts.clone(), bytes).await?;
+    let parsed = fields.parse()?;
+    // Admission: a bounded number of requests past this point.
+    let max = st.limits.max_queue as u64;
+    if st
+        .admitted
+        .fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| {
+            (n < max).then_some(n + 1)
+        })
+        .is_err()
+    {
+        st.metrics.rejected.fetch_add(1, Ordering::Relaxed);
+        let mut e = ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            None,
+            format!("busy: {max} detection requests are already queued (--max-queue); retry"),
+        );
+        e.retry_after = Some(1);
+        return Err(e);
+    }
+    st.metrics.in_flight.fetch_add(1, Ordering::Relaxed);
+    let _admission = Admission(&st);
+    let timeout = st.limits.timeout;
+    match tokio::time::timeout(timeout, run_detect(&st, parsed, t0)).await {
+        Ok(r) => r.map(|a| axum::Json(a).into_response()),
+        Err(_) => Err(ApiError::new(
+            StatusCode::GATEWAY_TIMEOUT,
+            None,
+            format!(
+                "the request took longer than {:.1} s (--timeout)",
+                timeout.as_secs_f64()
+            ),
+        )),
+    }
+}
+
+async fn read_fields(
+    headers: &HeaderMap,
+    parts: axum::http::request::Parts,
+    bytes: Bytes,
+) -> Result<RawFields, ApiError> {
+    let ctype = headers
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    if ctype.starts_with("application/json") {
+        return RawFields::from_json(&bytes);
+    }
+    if !ctype.starts_with("multipart/form-data") {
+        return Err(ApiError::new(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            Some("body"),
+            "Content-Type must be application/json or multipart/form-data",
+        ));
+    }
+    let req = Request::from_parts(parts, Body::from(bytes));
+    let mut mp = Multipart::from_request(req, &())
+        .await
+        .map_err(|e| ApiError::field("body", format!("bad multipart body: {}", e.body_text())))?;
+    let mut out = RawFields::default();
+    loop {
+        let field = match mp.next_field().await {
+            Ok(Some(f)) => f,
+            Ok(None) => break,
+            Err(e) => {
+                return Err(ApiError::field(
+                    "body",
+                    format!("bad multipart body: {}", e.body_text()),
+                ));
+            }
+        };
+        let name = field
+            .name()
+            .ok_or_else(|| ApiError::field("body", "a multipart part without a name"))?
+            .to_string();
+        let data = field.bytes().await.map_err(|e| {
+            ApiError::field(&name, format!("cannot read the part: {}", e.body_text()))
+        })?;
+        let raw = if matches!(name.as_str(), "image" | "depth") {
+            Raw::Bytes(data.to_vec())
+        } else {
+            Raw::Text(
+                String::from_utf8(data.to_vec())
+                    .map_err(|_| ApiError::field(&name, "must be UTF-8 text"))?,
+            )
+        };
+        out.insert(&name, raw)?;
+    }
+    Ok(out)
+}
+
+/// Decoded and prepared request.
+struct Prepared {
+    width: u32,
+    height: u32,
+    depth: Option<DepthImage>,
+    input: Vec<f32>,
+    transform: InputTransform,
+    notes: Vec<String>,
+    preprocess: Duration,
+}
+
+fn prepare(p: &Parsed, cfg: &ModelConfig, limits: &Limits) -> Result<Prepared, ApiError> {
+    let t = Instant::now();
+    let (rgb, note) = decode::colour(&p.image, limits.max_image_side, limits.max_pixels)?;
+    let mut notes: Vec<String> = note.into_iter().collect();
+    let (width, height) = rgb.dimensions();
+    let depth = match &p.depth {
+        None => None,
+        Some(b) => {
+            let d = decode::depth(b, p.depth_scale, limits.max_image_side, limits.max_pixels)?;
+            if (d.width, d.height) != (width, height) {
+                return Err(ApiError::field(
+                    "depth",
+                    format!(
+                        "the depth image is {}x{}, the colour image {width}x{height}: they must match",
+                        d.width, d.height
+                    ),
+                ));
+            }
+            Some(d)
+        }
+    };
+    if p.depth.is_none() && p.depth_scale.is_some() {
+        notes.push("depth_scale ignored: no depth image".into());
+    }
+    let mode = cfg.input.mode;
+    let net_depth = match (&depth, mode.needs_depth()) {
+        (None, true) => {
+            return Err(ApiError::field(
+                "depth",
+                format!("missing: the network takes {mode:?} input and needs a depth image"),
+            ));
+        }
+        (d, true) => d.as_ref(),
+        (_, false) => None,
+    };
+    let transform = InputTransform::for_image(width, height, cfg);
+    let input = prepare_chw(&rgb, net_depth, &transform, cfg)
+        .map_err(|e| ApiError::field("image", e.to_string()))?;
+    Ok(Prepared {
+        width,
+        height,
+        depth,
+        input,
+        transform,
+        notes,
+        preprocess: t.elapsed(),
+    })
+}
+
+fn internal(message: impl Into<String>) -> ApiError {
+    ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, None, message)
+}
+
+async fn run_detect(
+    st: &Arc<AppState>,
+    parsed: Parsed,
+    t0: Instant,
+) -> Result<DetectResponse, ApiError> {
+    // The target is checked before the network is asked.
+    if let Some(Target::Class(c)) = &parsed.target {
+        let c = c.trim().to_lowercase();
+        if !st.config.classes.iter().any(|k| k.to_lowercase() == c) {
+            return Err(ApiError::field(
+                "target",
+                format!(
+                    "unknown class {c:?}; the network knows: {}",
+                    st.config.classes.join(", ")
+                ),
+            ));
+        }
+    }
+    let parsed = Arc::new(parsed);
+    let (p2, s2) = (parsed.clone(), st.clone());
+    let prepared = tokio::task::spawn_blocking(move || prepare(&p2, &s2.config, &s2.limits))
+        .await
+        .map_err(|_| internal("input preparation failed"))??;
+    let (tx, rx) = oneshot::channel();
+    let enqueued = Instant::now();
+    let Prepared {
+        width,
+        height,
+        depth,
+        input,
+        transform,
+        notes,
+        preprocess,
+    } = prepared;
+    st.jobs
+        .try_send(Job {
+            input,
+            transform,
+            reply: tx,
+        })
+        .map_err(|_| {
+            let mut e = ApiError::new(
+                StatusCode::SERVICE_UNAVAILABLE,
+                None,
+                "busy: the queue is full; retry",
+            );
+            e.retry_after = Some(1);
+            e
+        })?;
+    let out = rx
+        .await
+        .map_err(|_| internal("the network worker stopped"))?;
+    let scene = out
+        .scene
+        .map_err(|e| internal(format!("the network failed: {e}")))?;
+    st.metrics.network_requests.fetch_add(1, Ordering::Relaxed);
+    st.metrics
+        .batch_size_sum
+        .fetch_add(out.batch as u64, Ordering::Relaxed);
+    let queue = out.started.saturating_duration_since(enqueued);
+    let t_post = Instant::now();
+    let p3 = parsed.clone();
+    let mut answer = tokio::task::spawn_blocking(move || {
+        answer(&p3, &scene, depth.as_ref(), width, height, notes)
+    })
+    .await
+    .map_err(|_| internal("post-processing failed"))??;
+    answer.batch_size = out.batch;
+    answer.timings_ms = TimingsMs {
+        queue: ms(queue),
+        preprocess: ms(preprocess),
+        network: ms(out.network),
+        postprocess: ms(out.postprocess + t_post.elapsed()),
+        total: ms(t0.elapsed()),
+    };
+    Ok(answer)
+}
+
+fn ms(d: Duration) -> f64 {
+    (d.as_secs_f64() * 1e6).round() / 1e3
+}
+
+/// The answer for one frame: the confident view, the plan, the poses.
+fn answer(
+    p: &Parsed,
+    scene: &Scene,
+    depth: Option<&DepthImage>,
+    width: u32,
+    height: u32,
+    mut notes: Vec<String>,
+) -> Result<DetectResponse, ApiError> {
+    let view = ConfidentView::new(scene, p.min_score)
+        .map_err(|e| ApiError::field("min_score", e.to_string()))?;
+    let record = view.scene.to_record(&p.image_id);
+    let plan = match &p.target {
+        None => None,
+        Some(t) => {
+            let last = p.last_seen.map(|[a, b, c, d]| BBox::new(a, b, c, d));
+            Some(
+                plan_pick(&view.scene, &p.image_id, t, last.as_ref())
+                    .map_err(|e| ApiError::field("target", e.to_string()))?,
+            )
+        }
+    };
+    let depth_cfg = GraspDepthConfig {
+        depth_offset_m: p.depth_offset_m,
+        ..GraspDepthConfig::default()
+    };
+    let posing = match (depth, &p.intrinsics) {
+        (Some(d), Some(k)) => Some((d, k)),
+        (Some(_), None) => {
+            notes.push("no poses: depth given without the intrinsics fx, fy, cx, cy".into());
+            None
+        }
+        (None, Some(_)) => {
+            notes.push("no poses: intrinsics given without a depth image".into());
+            None
+        }
+        (None, None) => None,
+    };
+    if p.camera_to_robot.is_some() && posing.is_none() {
+        notes.push("camera_to_robot unused: robot-frame poses need depth and intrinsics".into());
+    }
+    let objects = record
+        .objects
+        .iter()
+        .zip(&view.scene.objects)
+        .enumerate()
+        .map(|(index, (object, so))| {
+            let (mut pose, mut pose_error) = (None, None);
+            if let (Some((d, k)), Some(g)) = (posing, &so.grasp) {
+                let dv = DepthView {
+                    width: d.width as usize,
+                    height: d.height as usize,
+                    data: &d.data,
+                };
+                match g
+                    .rect()
+                    .and_then(|r| grasp_pose(&r, &dv, k, &depth_cfg, p.camera_to_robot.as_ref()))
+                {
+                    Ok(g) => pose = Some(g),
+                    Err(e) => pose_error = Some(e.to_string()),
+                }
+            }
+            let fits_gripper = match (&pose, p.gripper_width_mm) {
+                (Some(g), Some(w)) => Some(g.opening_m * 1000.0 <= w),
+                _ => None,
+            };
+            DetectedObject {
+                index,
+                object: object.clone(),
+                pose,
+                pose_error,
+                fits_gripper,
+            }
+        })
+        .collect();
+    Ok(DetectResponse {
+        image: p.image_id.clone(),
+        width,
+        height,
+        min_score: p.min_score,
+        objects,
+        relations: record.relations,
+        grasps: record.grasps,
+        plan,
+        batch_size: 1,
+        timings_ms: TimingsMs::default(),
+        notes,
+    })
+}

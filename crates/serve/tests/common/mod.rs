@@ -1,0 +1,168 @@
+//! Shared by the integration tests: a tiny random-weight network, a server on a free
+//! loopback port, test images, and a checker of answers against the OpenAPI schemas.
+#![allow(dead_code)]
+
+use mtgrasp_data::image_io::{DepthImage, RgbImage, encode_depth_png_mm, encode_rgb};
+use mtgrasp_model::{Device, ModelConfig, MultiTaskNet};
+use mtgrasp_scene::PostprocessConfig;
+use mtgrasp_serve::{Client, Limits, RunningServer, ServeConfig};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// A tiny VMRD network with random weights (64 px input) saved under `dir`.
+pub fn weights(dir: &Path) -> PathBuf {
+    let p = dir.join("tiny.safetensors");
+    let cfg = ModelConfig::tiny_vmrd(64, &mtgrasp_data::VMRD_CLASSES);
+    MultiTaskNet::new(&cfg, &Device::flex())
+        .unwrap()
+        .save(&p)
+        .unwrap();
+    p
+}
+
+/// A server on a free loopback port that keeps every detection (thresholds 0), so that a
+/// random network gives objects and paired grasps.
+pub fn serve_tiny(dir: &Path, limits: Limits) -> (RunningServer, Client) {
+    let mut cfg = ServeConfig::new(weights(dir));
+    cfg.addr = "127.0.0.1:0".parse().unwrap();
+    cfg.limits = limits;
+    cfg.postprocess = PostprocessConfig {
+        object_score_threshold: 0.0,
+        grasp_score_threshold: 0.0,
+        ..PostprocessConfig::default()
+    };
+    let s = mtgrasp_serve::start(cfg).unwrap();
+    let mut c = Client::new(s.addr());
+    c.timeout = Duration::from_secs(60);
+    (s, c)
+}
+
+/// A `w x h` colour test image as PNG (or JPEG) bytes.
+pub fn image(w: u32, h: u32, jpeg: bool) -> Vec<u8> {
+    let px: Vec<u8> = (0..w * h)
+        .flat_map(|i| [(i % w * 3 % 256) as u8, (i / w * 5 % 256) as u8, 90])
+        .collect();
+    encode_rgb(&RgbImage::from_raw(w, h, px).unwrap(), jpeg).unwrap()
+}
+
+/// A flat depth image at `d` metres as a 16-bit millimetre PNG.
+pub fn flat_depth(w: u32, h: u32, d: f32) -> Vec<u8> {
+    encode_depth_png_mm(&DepthImage::filled(w, h, d)).unwrap()
+}
+
+/// The OpenAPI document.
+pub fn openapi(c: &Client) -> Value {
+    let r = c.get("/openapi.json").unwrap();
+    assert_eq!(r.status, 200);
+    r.json().unwrap()
+}
+
+/// Checks `v` against schema `s` of `doc` (the subset of OpenAPI 3.0 schemas the document
+/// uses: `$ref`, `allOf`, `oneOf`, `nullable`, `type`, `properties`, `required`,
+/// `additionalProperties: false`, `items`, `minItems`, `maxItems`, `enum`); panics with
+/// the path of the first mismatch.
+pub fn check_schema(doc: &Value, s: &Value, v: &Value, path: &str) {
+    if let Some(r) = s.get("$ref").and_then(Value::as_str) {
+        let name = r.trim_start_matches("#/components/schemas/");
+        return check_schema(doc, &doc["components"]["schemas"][name], v, path);
+    }
+    if v.is_null() && s.get("nullable") == Some(&Value::Bool(true)) {
+        return;
+    }
+    if let Some(all) = s.get("allOf").and_then(Value::as_array) {
+        for a in all {
+            check_schema(doc, a, v, path);
+        }
+    }
+    if let Some(one) = s.get("oneOf").and_then(Value::as_array) {
+        let ok = one
+            .iter()
+            .filter(|a| std::panic::catch_unwind(|| check_schema(doc, a, v, path)).is_ok());
+        assert_eq!(ok.count(), 1, "{path}: {v} must match exactly one of {s}");
+    }
+    if let Some(t) = s.get("type").and_then(Value::as_str) {
+        let ok = match t {
+            "object" => v.is_object(),
+            "array" => v.is_array(),
+            "string" => v.is_string(),
+            "number" => v.is_number(),
+            "integer" => v.is_u64() || v.is_i64(),
+            "boolean" => v.is_boolean(),
+            _ => panic!("unknown type {t}"),
+        };
+        assert!(ok, "{path}: {v} is not of type {t}");
+    }
+    if let Some(e) = s.get("enum").and_then(Value::as_array) {
+        assert!(e.contains(v), "{path}: {v} not in {e:?}");
+    }
+    if let Some(o) = v.as_object() {
+        let props = s.get("properties").and_then(Value::as_object);
+        for r in s
+            .get("required")
+            .and_then(Value::as_array)
+            .into_iter()
+            .flatten()
+        {
+            let r = r.as_str().unwrap();
+            assert!(
+                o.contains_key(r),
+                "{path}: required field {r} missing in {v}"
+            );
+        }
+        for (k, x) in o {
+            if let Some(p) = props {
+                let ps = p
+                    .get(k)
+                    .unwrap_or_else(|| panic!("{path}: field {k} is not described"));
+                check_schema(doc, ps, x, &format!("{path}.{k}"));
+            }
+        }
+    }
+    if let Some(a) = v.as_array() {
+        if let Some(n) = s.get("minItems").and_then(Value::as_u64) {
+            assert!(a.len() as u64 >= n, "{path}: fewer than {n} items");
+        }
+        if let Some(n) = s.get("maxItems").and_then(Value::as_u64) {
+            assert!(a.len() as u64 <= n, "{path}: more than {n} items");
+        }
+        if let Some(is) = s.get("items") {
+            for (i, x) in a.iter().enumerate() {
+                check_schema(doc, is, x, &format!("{path}[{i}]"));
+            }
+        }
+    }
+}
+
+/// Checks an answer of `POST /v1/detect` with status `status` against the document.
+pub fn check_detect_answer(doc: &Value, status: u16, body: &Value) {
+    let s = &doc["paths"]["/v1/detect"]["post"]["responses"][status.to_string()];
+    assert!(s.is_object(), "status {status} is not described");
+    check_schema(
+        doc,
+        &s["content"]["application/json"]["schema"],
+        body,
+        "answer",
+    );
+}
+
+/// A PNG whose header claims `w x h` pixels (with a valid header checksum) and holds a
+/// 4x4 image: a decompression bomb's header.
+pub fn png_claiming(w: u32, h: u32) -> Vec<u8> {
+    let mut png = image(4, 4, false);
+    png[16..20].copy_from_slice(&w.to_be_bytes());
+    png[20..24].copy_from_slice(&h.to_be_bytes());
+    let mut c = !0u32;
+    for &x in &png[12..29] {
+        c ^= u32::from(x);
+        for _ in 0..8 {
+            c = if c & 1 == 1 {
+                (c >> 1) ^ 0xEDB8_8320
+            } else {
+                c >> 1
+            };
+        }
+    }
+    png[29..33].copy_from_slice(&(!c).to_be_bytes());
+    png
+}
