@@ -156,3 +156,34 @@ fn bad_arguments_are_clear_errors() {
         .failure()
         .stderr(predicate::str::contains("unknown pile kind"));
 }
+
+/// A new run refuses a folder that already holds files (a data set is never overwritten
+/// by accident); `--force` writes anyway; `--resume` with fewer scenes is refused.
+#[test]
+fn existing_data_sets_are_never_overwritten_by_accident() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("set");
+    let synth = |extra: &[&str]| {
+        mtgrasp()
+            .args(["synth", "vmrd", "--size", "64x48", "--seed", "3", "--quiet"])
+            .args(["--objects", "2-2", "--kind", "cluttered", "--out"])
+            .arg(&out)
+            .args(extra)
+            .assert()
+    };
+    synth(&["--scenes", "2"]).success();
+    let before = files(&out);
+    synth(&["--scenes", "2"])
+        .failure()
+        .stderr(predicate::str::contains("is not empty"))
+        .stderr(predicate::str::contains("synth.json"));
+    assert_eq!(files(&out), before);
+    synth(&["--scenes", "1", "--resume"])
+        .failure()
+        .stderr(predicate::str::contains("orphaned"));
+    synth(&["--scenes", "2", "--force"]).success();
+    assert_eq!(files(&out), before);
+    synth(&["--scenes", "2", "--force", "--threads", "100000"])
+        .failure()
+        .stderr(predicate::str::contains("threads"));
+}

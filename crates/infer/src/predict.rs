@@ -19,7 +19,7 @@ use mtgrasp_data::image_io::load_depth;
 use mtgrasp_model::Device;
 use mtgrasp_scene::draw::{DrawStyle, draw_scene};
 use mtgrasp_scene::{
-    ConfidentView, PickPlan, PostprocessConfig, PredictionRecord, Target, write_predictions,
+    ConfidentView, PickPlan, PostprocessConfig, PredictionRecord, Scene, Target, write_predictions,
 };
 use std::path::{Path, PathBuf};
 
@@ -237,6 +237,10 @@ fn predict_one(
     let (scene, timings) = predictor
         .predict(&rgb, depth.as_ref())
         .map_err(|e| InferError::file(path, e.to_string()))?;
+    // Plan and draw from exactly what the predictions file keeps (it has no dropped
+    // relations), so that `mtgrasp plan --pred` on the file gives this same plan.
+    let record = scene.to_record(&id);
+    let scene = Scene::from_record(&record)?;
     let view = ConfidentView::new(&scene, req.min_score)?;
     let plan = match &req.target {
         Some(t) => Some(view.plan(&id, t, None)?),
@@ -252,7 +256,7 @@ fn predict_one(
     Ok(ImageResult {
         shown_objects: view.scene.objects.len(),
         path: path.to_path_buf(),
-        record: scene.to_record(&id),
+        record,
         id,
         plan,
         timings,

@@ -407,8 +407,9 @@ fn read_finished(
 /// For `resume`: refuses a folder whose `synth.json` (written when a run completes) records
 /// another layout or other pile settings than `opts`, since the piles already there would
 /// be kept as they are (a folder without `synth.json`, an interrupted first run, is only
-/// checked pile by pile for its seed). The number of piles may differ: that is how a
-/// data set is extended.
+/// checked pile by pile for its seed). More piles than before extend the data set; fewer
+/// piles or another test fraction are refused, since they would orphan piles or move
+/// piles between the image sets.
 fn check_resume_settings(opts: &SynthOptions, root: &Path) -> Result<(), SimError> {
     #[derive(Deserialize)]
     struct Stored {
@@ -417,6 +418,9 @@ fn check_resume_settings(opts: &SynthOptions, root: &Path) -> Result<(), SimErro
     #[derive(Deserialize)]
     struct StoredOptions {
         format: DatasetFormat,
+        #[serde(rename = "scenes")]
+        piles: u64,
+        test_fraction: f32,
         #[serde(rename = "scene")]
         pile: PileConfig,
     }
@@ -445,6 +449,18 @@ fn check_resume_settings(opts: &SynthOptions, root: &Path) -> Result<(), SimErro
     }
     if was.kind != now.kind {
         differ.push(format!("kind {} (now {})", was.kind, now.kind));
+    }
+    if opts.piles < stored.options.piles {
+        differ.push(format!(
+            "{} scenes (now {}: the others would be orphaned)",
+            stored.options.piles, opts.piles
+        ));
+    }
+    if stored.options.test_fraction != opts.test_fraction {
+        differ.push(format!(
+            "test fraction {} (now {}: the image sets would change)",
+            stored.options.test_fraction, opts.test_fraction
+        ));
     }
     if was.objects != now.objects {
         differ.push(format!(
@@ -486,6 +502,9 @@ fn check_resume_settings(opts: &SynthOptions, root: &Path) -> Result<(), SimErro
     )))
 }
 
+/// Most worker threads a run may ask for.
+pub const MAX_THREADS: usize = 256;
+
 /// Generates and writes a whole data set under `root`, calling `progress` after each
 /// pile (from worker threads). `threads`: size of the worker pool (`None`: one per CPU).
 pub fn synthesize(
@@ -502,8 +521,10 @@ pub fn synthesize(
         .map_err(|e| SimError::Data(mtgrasp_data::DataError::io(root, e)))?;
     let mut builder = rayon::ThreadPoolBuilder::new();
     if let Some(t) = threads {
-        if t == 0 {
-            return Err(SimError::invalid("threads must be at least 1"));
+        if t == 0 || t > MAX_THREADS {
+            return Err(SimError::invalid(format!(
+                "threads must be 1 to {MAX_THREADS}, got {t}"
+            )));
         }
         builder = builder.num_threads(t);
     }
@@ -731,12 +752,33 @@ mod tests {
             err.contains("image size 160x120 (now 320x240)") && err.contains("objects 2-5"),
             "{err}"
         );
-        let mut other = more;
+        let mut other = more.clone();
         other.pile.sensor.rgb_noise *= 2.0;
         let err = synthesize(&other, dir.path(), Some(1), &|_| {})
             .unwrap_err()
             .to_string();
         assert!(err.contains("other pile settings"), "{err}");
+        // Fewer piles, or another split, would orphan piles or re-split the set.
+        let fewer = SynthOptions {
+            piles: 1,
+            ..more.clone()
+        };
+        let err = synthesize(&fewer, dir.path(), Some(1), &|_| {})
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("3 scenes (now 1"), "{err}");
+        let resplit = SynthOptions {
+            test_fraction: 0.5,
+            ..more.clone()
+        };
+        let err = synthesize(&resplit, dir.path(), Some(1), &|_| {})
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("test fraction"), "{err}");
+        let err = synthesize(&more, dir.path(), Some(100_000), &|_| {})
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("threads must be 1 to 256"), "{err}");
     }
 
     #[test]

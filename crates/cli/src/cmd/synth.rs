@@ -51,6 +51,10 @@ pub struct SynthArgs {
     /// ones.
     #[arg(long)]
     pub resume: bool,
+    /// Write into a folder that already holds files even without --resume, replacing the
+    /// scenes of the same ids (a new run otherwise refuses such a folder).
+    #[arg(long, conflicts_with = "resume")]
+    pub force: bool,
     /// Share of scenes in the VMRD `test` image set.
     #[arg(long, default_value_t = 0.1)]
     pub test_fraction: f32,
@@ -139,6 +143,30 @@ pub fn run(a: SynthArgs) -> anyhow::Result<ExitCode> {
         resume: a.resume,
     };
     opts.validate()?;
+    if !a.resume && !a.force && a.out.is_dir() {
+        let occupied = std::fs::read_dir(&a.out)
+            .with_context(|| format!("{}: cannot list the folder", a.out.display()))?
+            .next()
+            .is_some();
+        if occupied {
+            anyhow::bail!(
+                "{} is not empty{}: pass --resume to finish or extend the data set in it, \
+                 --force to write over it, or choose another folder",
+                a.out.display(),
+                if a.out.join("synth.json").is_file() {
+                    " (it holds a synthesised data set, synth.json)"
+                } else {
+                    ""
+                }
+            );
+        }
+    }
+    if a.out.exists() && !a.out.is_dir() {
+        anyhow::bail!(
+            "{}: --out must be a folder (this is a file)",
+            a.out.display()
+        );
+    }
     let bar = if a.quiet {
         ProgressBar::hidden()
     } else {
