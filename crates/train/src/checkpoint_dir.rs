@@ -66,6 +66,45 @@ pub fn existing(dir: &Path) -> Option<PathBuf> {
     old.is_dir().then_some(old)
 }
 
+/// Removes what a killed run left in its folder `out` (call it before resuming, when no
+/// other process writes the run): temporary checkpoint folders of any process
+/// (`checkpoints/NAME.tmp-PID`), `NAME.old` beside a complete `NAME`, and the temporary
+/// files of atomic writes (`.FILE.tmpPID`) in `out` and its `checkpoints/*` folders.
+/// Returns what was removed.
+pub fn tidy(out: &Path) -> Result<Vec<PathBuf>, TrainError> {
+    let mut removed = Vec::new();
+    let ckpt = out.join("checkpoints");
+    let list = |d: &Path| -> Vec<PathBuf> {
+        std::fs::read_dir(d)
+            .map(|rd| rd.flatten().map(|e| e.path()).collect())
+            .unwrap_or_default()
+    };
+    let name_of = |p: &Path| p.file_name().map(|n| n.to_string_lossy().into_owned());
+    let is_atomic_tmp = |n: &str| n.starts_with('.') && n.contains(".tmp");
+    let mut folders = vec![out.to_path_buf()];
+    for p in list(&ckpt) {
+        let Some(n) = name_of(&p) else { continue };
+        let stale = n.contains(".tmp-")
+            || n.strip_suffix(".old")
+                .is_some_and(|base| ckpt.join(base).is_dir());
+        if p.is_dir() && stale {
+            std::fs::remove_dir_all(&p).map_err(|e| TrainError::file(&p, e.to_string()))?;
+            removed.push(p);
+        } else if p.is_dir() {
+            folders.push(p);
+        }
+    }
+    for d in folders {
+        for p in list(&d) {
+            if p.is_file() && name_of(&p).is_some_and(|n| is_atomic_tmp(&n)) {
+                std::fs::remove_file(&p).map_err(|e| TrainError::file(&p, e.to_string()))?;
+                removed.push(p);
+            }
+        }
+    }
+    Ok(removed)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -93,5 +132,29 @@ mod tests {
         std::fs::rename(&dir, root.path().join("last.old")).unwrap();
         assert_eq!(existing(&dir), Some(root.path().join("last.old")));
         assert_eq!(existing(&root.path().join("nothing")), None);
+    }
+
+    #[test]
+    fn tidy_removes_what_killed_runs_left() {
+        let out = tempfile::tempdir().unwrap();
+        let ckpt = out.path().join("checkpoints");
+        for d in ["last", "last.old", "best.tmp-12345", "best.old"] {
+            std::fs::create_dir_all(ckpt.join(d)).unwrap();
+        }
+        std::fs::write(out.path().join("metrics.csv"), "x").unwrap();
+        std::fs::write(out.path().join(".metrics.csv.tmp999"), "x").unwrap();
+        std::fs::write(ckpt.join("last/.state.json.tmp7"), "x").unwrap();
+        std::fs::write(ckpt.join("last/state.json"), "x").unwrap();
+        let removed = tidy(out.path()).unwrap();
+        assert_eq!(removed.len(), 4, "{removed:?}");
+        // `best.old` stays: it is the only complete `best`.
+        let mut left: Vec<String> = std::fs::read_dir(&ckpt)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        left.sort();
+        assert_eq!(left, ["best.old", "last"]);
+        assert!(out.path().join("metrics.csv").is_file());
+        assert!(ckpt.join("last/state.json").is_file());
     }
 }

@@ -660,6 +660,10 @@ pub fn train(
             "the split leaves no training or no test image".into(),
         ));
     }
+    if opts.resume {
+        // What a killed session left: temporary folders and files, a stale `.old`.
+        crate::checkpoint_dir::tidy(&out)?;
+    }
     if opts.resume && out.join("config.toml").is_file() {
         let changes = config_changes(&out, cfg)?;
         if !changes.is_empty() && !opts.allow_config_change {
