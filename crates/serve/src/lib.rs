@@ -19,7 +19,8 @@
 //!   blocking pool. Admission is a bounded counter ([`Limits::max_queue`]): a request
 //!   beyond it gets 503 with `Retry-After`, so memory stays bounded.
 //! - The worker takes up to [`ServeConfig::max_batch`] waiting requests into one forward
-//!   pass (default 1: on a 2-core CPU batching does not pay, see the README's numbers).
+//!   pass (default 4: on a 2-core CPU it serves the demo network about 17 % more
+//!   requests per second at the same p99 latency; see the README's numbers).
 //! - Every bad input is a 4xx with `{"error": {"status", "field", "message"}}`; image
 //!   sizes are read from the headers and checked before anything is decoded.
 //! - Frames and units are those of [`mtgrasp_geometry::camera`] (OpenCV camera frame,

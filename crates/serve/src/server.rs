@@ -67,7 +67,8 @@ pub struct ServeConfig {
     pub device: String,
     /// The network's post-processing.
     pub postprocess: PostprocessConfig,
-    /// Requests per forward pass, at most.
+    /// Requests per forward pass, at most (default 4: on 2 CPU cores the demo network
+    /// serves about 17 % more requests per second with it, README "Run it next to a robot").
     pub max_batch: usize,
     /// The limits.
     pub limits: Limits,
@@ -83,7 +84,7 @@ impl ServeConfig {
             addr: SocketAddr::from(([127, 0, 0, 1], 8080)),
             device: "flex".into(),
             postprocess: PostprocessConfig::default(),
-            max_batch: 1,
+            max_batch: 4,
             limits: Limits::default(),
             handle_signals: false,
         }

@@ -23,7 +23,7 @@ pub struct ServeArgs {
     #[arg(long, default_value = "flex")]
     pub device: String,
     /// Requests run together in one forward pass, at most.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 4)]
     pub max_batch: usize,
     /// Largest request body in bytes (413 beyond it).
     #[arg(long, default_value_t = Limits::default().max_body_bytes)]
