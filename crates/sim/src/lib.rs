@@ -63,6 +63,7 @@
 
 mod error;
 
+pub mod bench;
 pub mod camera;
 pub mod grasp;
 pub mod labels;
@@ -72,6 +73,7 @@ pub mod pile;
 pub mod placed;
 pub mod render;
 pub mod rng;
+pub mod robot;
 pub mod shapes;
 pub mod texture;
 pub mod world;

@@ -200,6 +200,32 @@ impl PileWorld {
         }
     }
 
+    /// The rapier world (for the robot: its fingers are bodies in it).
+    pub(crate) fn physics_mut(&mut self) -> &mut PhysicsWorld {
+        &mut self.world
+    }
+
+    /// The rapier world.
+    pub(crate) fn physics(&self) -> &PhysicsWorld {
+        &self.world
+    }
+
+    /// The body of object `i`.
+    pub(crate) fn body(&self, i: usize) -> RigidBodyHandle {
+        self.bodies[i]
+    }
+
+    /// Number of objects given to [`PileWorld::new`] (removed ones included).
+    pub(crate) fn len(&self) -> usize {
+        self.bodies.len()
+    }
+
+    /// Removes object `i` and its colliders from the world (a picked object); its pose
+    /// reads as the identity afterwards.
+    pub(crate) fn remove_object(&mut self, i: usize) {
+        self.world.remove_body(self.bodies[i]);
+    }
+
     /// Current pose of every object, in the order given to [`PileWorld::new`].
     pub fn poses(&self) -> Vec<Pose3> {
         self.bodies

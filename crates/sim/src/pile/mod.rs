@@ -108,7 +108,11 @@ mod tests {
                 }
                 for gr in s.positive_grasps() {
                     assert!(gr.opening <= cfg.grasps.gripper.max_opening + 1e-6);
-                    assert!(gr.width + 2.0 * cfg.grasps.gripper.clearance <= gr.opening + 1e-5);
+                    // A pinch's opening holds its bite and the gap beyond the edge instead.
+                    assert!(
+                        gr.kind == crate::grasp::GraspKind::Pinch
+                            || gr.width + 2.0 * cfg.grasps.gripper.clearance <= gr.opening + 1e-5
+                    );
                     assert_eq!(
                         crate::grasp::verify(&placed, gr, &cfg.grasps.gripper),
                         Verdict::Ok,

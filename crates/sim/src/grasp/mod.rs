@@ -17,12 +17,20 @@
 //!    object (the target included) and stay above the table;
 //! 4. the space between the fingers holds no other object (nothing lying on top of the
 //!    target or beside it would be caught), and the palm does not hit the target.
+//!
+//! Flat objects (notebook, paper, towel, card; [`PINCH_CLASSES`]) are mostly wider than
+//! the gripper in every direction, so these checks give them few grasps or none. They also
+//! get **pinch** grasps from an exposed edge, as VMRD labels them ([`pinch`],
+//! [`GraspKind::Pinch`]): one finger rests on the sheet's top, the other goes down beside
+//! its edge and pushes it. Pinch grasps come from their own random stream, so the grasps
+//! of every other object (and the antipodal grasps of flat ones) are unchanged.
 
 use crate::SimError;
 use crate::camera::Camera;
 use crate::placed::PlacedPile;
 use crate::render::{Frame, TABLE};
 use mtgrasp_geometry::Point;
+pub use pinch::{PINCH_CLASSES, is_pinchable};
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use rapier3d::glamx::Quat;
@@ -30,6 +38,8 @@ use rapier3d::math::{Pose3, Vec3};
 use rapier3d::parry::query::{self, Ray};
 use rapier3d::parry::shape::Cuboid;
 use serde::{Deserialize, Serialize};
+
+pub mod pinch;
 
 /// The gripper, metres.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -177,6 +187,27 @@ pub enum Verdict {
     OtherObjectInHand,
 }
 
+/// How the fingers hold the object.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GraspKind {
+    /// Both pads squeeze the object from opposite sides (the default).
+    #[default]
+    Antipodal,
+    /// A flat object pinched at an exposed edge: the pad at `centre - d * opening / 2`
+    /// rests on its top, the one at `centre + d * opening / 2` goes down beside the edge
+    /// (`centre[2]` is that finger's tip height, `surface_height` the top it rests on).
+    Pinch,
+}
+
+impl GraspKind {
+    /// Whether this is [`GraspKind::Antipodal`] (not written to world files, so that
+    /// they stay as they were for antipodal grasps).
+    pub fn is_antipodal(&self) -> bool {
+        *self == GraspKind::Antipodal
+    }
+}
+
 /// A top-down grasp in the world.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Grasp3d {
@@ -194,6 +225,9 @@ pub struct Grasp3d {
     pub surface_height: f32,
     /// The outcome of the checks.
     pub verdict: Verdict,
+    /// Antipodal or pinch (absent in world files for antipodal grasps).
+    #[serde(default, skip_serializing_if = "GraspKind::is_antipodal")]
+    pub kind: GraspKind,
 }
 
 impl Grasp3d {
@@ -275,6 +309,7 @@ fn evaluate_at(
         width: 0.0,
         surface_height: surface.z,
         verdict: Verdict::Missed,
+        kind: GraspKind::Antipodal,
     };
     // Probe the jaw slab with rays closing from both sides.
     let reach = g.max_opening + 0.05;
@@ -370,7 +405,7 @@ fn span_containing_zero(spans: &mut [(f32, f32, usize)]) -> Option<(f32, f32, us
 /// as `(pose, half extents)`. The fingers and the space between them run from the
 /// fingertips up to `top`; the palm is the part of the space between them above the
 /// finger length.
-fn gripper_boxes(g3: &Grasp3d, g: &GripperConfig, top: f32) -> [(Pose3, Vec3); 4] {
+pub(crate) fn gripper_boxes(g3: &Grasp3d, g: &GripperConfig, top: f32) -> [(Pose3, Vec3); 4] {
     let d = g3.closing_dir();
     let rot = Quat::from_rotation_z(g3.angle);
     let tip = g3.centre[2];
@@ -435,6 +470,9 @@ fn collisions(pile: &PlacedPile, g3: &Grasp3d, g: &GripperConfig) -> Verdict {
 /// inside the opening; the fingers, the palm and the space between the fingers are free
 /// (parry intersection tests against every part, no pre-filter). Returns what fails.
 pub fn verify(pile: &PlacedPile, g3: &Grasp3d, g: &GripperConfig) -> Verdict {
+    if g3.kind == GraspKind::Pinch {
+        return pinch::verify(pile, g3, g);
+    }
     let d = g3.closing_dir();
     let c = Vec3::from_array(g3.centre);
     if !(g3.opening <= g.max_opening + 1e-6 && g3.opening >= g3.width && g3.width > 0.0) {
@@ -506,6 +544,10 @@ pub fn sample_grasps(
         centre + pix * Vec3::new(x, y, 1.0) * frame.depth[i as usize]
     };
     let min_angle = cfg.min_angle_deg.to_radians();
+    // Pinch grasps draw from their own stream of the same generator, so that the
+    // antipodal grasps (and every non-flat object's labels) do not change.
+    let mut pinch_rng = rng.clone();
+    pinch_rng.set_stream(pinch::PINCH_STREAM);
     let mut out = Vec::new();
     for (o, px) in pixels.iter().enumerate() {
         if !annotated.get(o).copied().unwrap_or(false) || px.is_empty() {
@@ -574,6 +616,17 @@ pub fn sample_grasps(
             }
         }
         out.extend(kept);
+        if is_pinchable(&pile.models[o]) {
+            out.extend(pinch::sample(
+                pile,
+                frame,
+                camera,
+                o,
+                px,
+                cfg,
+                &mut pinch_rng,
+            ));
+        }
     }
     out
 }

@@ -1,0 +1,490 @@
+//! One grasp in physics.
+//!
+//! The two fingers are kinematic rapier bodies (boxes of `finger_thickness` x `jaw_size` x
+//! `finger_length`) in the pile's world; the objects are the pile's dynamic bodies, so
+//! whatever the fingers do pushes, drags or topples them. The grasp runs in four phases:
+//!
+//! 1. **Descent**: both fingers start open (`opening` apart) above the highest object and
+//!    move along the approach axis towards the commanded tip position, `move_step` per
+//!    physics step. Each finger stops where it would touch something (within
+//!    `touch_distance`, parry contact queries before each move): a guarded, force-sensing
+//!    descent, so a finger that lands on an object stays on it (and is reported
+//!    `blocked`).
+//! 2. **Closing**: each finger moves inward along the closing axis, `close_step` per step,
+//!    until its pad face meets an object (a contact whose normal is within 45 deg of the
+//!    closing direction) or the fingers meet (closed on air). A finger resting on an
+//!    object's top slides over it.
+//! 3. **Grip**: both pads pressing on the same object with contact normals inside the
+//!    friction cone (`atan` of the smaller of pad and object friction) about the closing
+//!    axis hold it (antipodal); so does a pad pressing on a sheet's edge while the other
+//!    rests on its top ([`crate::grasp::is_pinchable`]: a real sheet bends into the
+//!    fingers, which rigid bodies cannot). The hold also needs the grip's friction,
+//!    `2 mu grip_force_n`, to carry the object's weight, else it slips. Rigid bodies
+//!    cannot squeeze, so a held object is carried by the fingers (made kinematic and moved
+//!    with them), which is the documented simplification: what the grip rule decides is
+//!    whether it is held, physics decides what happens to everything else.
+//! 4. **Lift**: the fingers (and the held object) rise `lift` straight up, then hold still
+//!    for `hold_steps`; objects lying on the held one ride along or fall. The held object
+//!    is then removed, the fingers too, and the pile settles again.
+
+use super::{Execution, GraspOutcome, GripperCommand, RobotConfig};
+use crate::SimError;
+use crate::grasp::is_pinchable;
+use crate::library::ObjectModel;
+use crate::world::{PhysicsConfig, PileWorld};
+use rapier3d::glamx::Quat;
+use rapier3d::math::{Mat3, Pose3, Vec3};
+use rapier3d::parry::query::{self, Contact};
+use rapier3d::parry::shape::Cuboid;
+use rapier3d::prelude::{
+    ColliderBuilder, ColliderHandle, RigidBodyBuilder, RigidBodyHandle, RigidBodyType,
+};
+
+/// A face contact stops a closing finger when its normal is within this of the closing
+/// direction (cos 45 deg).
+const FACE_COS: f32 = std::f32::consts::FRAC_1_SQRT_2;
+
+struct Fingers {
+    start: Vec3,
+    x: Vec3,
+    z: Vec3,
+    rot: Quat,
+    half_open: f32,
+
+    thickness: f32,
+    length: f32,
+    bodies: [RigidBodyHandle; 2],
+    down: [f32; 2],
+    inward: [f32; 2],
+    raise: f32,
+}
+
+impl Fingers {
+    /// Side of finger `i` along the closing axis: `-1` or `+1`.
+    fn side(i: usize) -> f32 {
+        if i == 0 { -1.0 } else { 1.0 }
+    }
+
+    fn pose(&self, i: usize, down: f32, inward: f32) -> Pose3 {
+        let s = Self::side(i);
+        let tip = self.start + self.z * down + self.x * (s * (self.half_open - inward));
+        let centre = tip + self.x * (s * 0.5 * self.thickness) - self.z * (0.5 * self.length)
+            + Vec3::Z * self.raise;
+        Pose3::from_parts(centre, self.rot)
+    }
+
+    fn current(&self, i: usize) -> Pose3 {
+        self.pose(i, self.down[i], self.inward[i])
+    }
+
+    /// The direction finger `i` closes in.
+    fn inward_dir(&self, i: usize) -> Vec3 {
+        self.x * -Self::side(i)
+    }
+}
+
+/// The object colliders of a world, with their object index.
+fn object_colliders(world: &PileWorld) -> Vec<(ColliderHandle, usize)> {
+    let mut out = Vec::new();
+    for i in 0..world.len() {
+        if let Some(b) = world.physics().bodies.get(world.body(i)) {
+            out.extend(b.colliders().iter().map(|&c| (c, i)));
+        }
+    }
+    out
+}
+
+/// Contacts of a finger at `pose` with every object closer than `prediction`.
+fn contacts(
+    world: &PileWorld,
+    colliders: &[(ColliderHandle, usize)],
+    pose: &Pose3,
+    shape: &Cuboid,
+    prediction: f32,
+) -> Vec<(usize, Contact)> {
+    let r = shape.half_extents.length() + prediction;
+    let c = pose.translation;
+    let mut out = Vec::new();
+    for &(h, i) in colliders {
+        let Some(col) = world.physics().colliders.get(h) else {
+            continue;
+        };
+        let aabb = col.compute_aabb();
+        if c.cmplt(aabb.mins - Vec3::splat(r)).any() || c.cmpgt(aabb.maxs + Vec3::splat(r)).any() {
+            continue;
+        }
+        if let Ok(Some(k)) = query::contact(pose, shape, col.position(), col.shape(), prediction) {
+            out.push((i, k));
+        }
+    }
+    out
+}
+
+/// Executes `cmd` on the pile `models` at `poses` (see the module doc): returns what came
+/// of it and the settled poses afterwards. Deterministic.
+pub fn execute(
+    models: &[ObjectModel],
+    poses: &[Pose3],
+    cmd: &GripperCommand,
+    robot: &RobotConfig,
+    physics: &PhysicsConfig,
+) -> Result<Execution, SimError> {
+    robot.validate()?;
+    cmd.validate()?;
+    let phys = PhysicsConfig {
+        dt: robot.dt,
+        max_steps: physics.max_steps.saturating_mul(2),
+        ..physics.clone()
+    };
+    let mut world = PileWorld::new(models, poses, &phys)?;
+    let colliders = object_colliders(&world);
+    let top = colliders
+        .iter()
+        .filter_map(|&(h, _)| world.physics().colliders.get(h))
+        .map(|c| c.compute_aabb().maxs.z)
+        .fold(0.0f32, f32::max);
+
+    let p = Vec3::from_array(cmd.position);
+    let x = Vec3::from_array(cmd.closing).normalize();
+    let z = Vec3::from_array(cmd.approach).normalize();
+    let y = z.cross(x);
+    let rot = Quat::from_mat3(&Mat3::from_cols(x, y, z)).normalize();
+    let start_z = (top + robot.approach_clearance).max(p.z + 0.005);
+    let travel = (start_z - p.z) / -z.z;
+    let opening = cmd.opening.min(robot.max_opening);
+    let shape = Cuboid::new(Vec3::new(
+        robot.finger_thickness * 0.5,
+        robot.jaw_size * 0.5,
+        robot.finger_length * 0.5,
+    ));
+    let mut f = Fingers {
+        start: p - z * travel,
+        x,
+        z,
+        rot,
+        half_open: opening * 0.5,
+
+        thickness: robot.finger_thickness,
+        length: robot.finger_length,
+        bodies: [RigidBodyHandle::invalid(); 2],
+        down: [0.0; 2],
+        inward: [0.0; 2],
+        raise: 0.0,
+    };
+    for i in 0..2 {
+        let pose = f.current(i);
+        let w = world.physics_mut();
+        let b = w.insert_body(RigidBodyBuilder::kinematic_position_based().pose(pose));
+        w.insert_collider(
+            ColliderBuilder::cuboid(
+                shape.half_extents.x,
+                shape.half_extents.y,
+                shape.half_extents.z,
+            )
+            .friction(robot.pad_friction),
+            Some(b),
+        );
+        f.bodies[i] = b;
+    }
+    let mut steps = 0u32;
+    let step = |world: &mut PileWorld, f: &Fingers, steps: &mut u32| {
+        for i in 0..2 {
+            let pose = f.current(i);
+            if let Some(b) = world.physics_mut().bodies.get_mut(f.bodies[i]) {
+                b.set_next_kinematic_position(pose);
+            }
+        }
+        world.physics_mut().step();
+        *steps += 1;
+    };
+
+    // 1. Descent.
+    let mut blocked = [false; 2];
+    let mut done = [false; 2];
+    let budget = (travel / robot.move_step).ceil() as u32 + 2;
+    for _ in 0..budget {
+        for i in 0..2 {
+            if done[i] {
+                continue;
+            }
+            let cand = (f.down[i] + robot.move_step).min(travel);
+            let pose = f.pose(i, cand, 0.0);
+            if !contacts(&world, &colliders, &pose, &shape, robot.touch_distance).is_empty() {
+                blocked[i] = true;
+                done[i] = true;
+                continue;
+            }
+            f.down[i] = cand;
+            if cand >= travel {
+                done[i] = true;
+            }
+        }
+        step(&mut world, &f, &mut steps);
+        if done[0] && done[1] {
+            break;
+        }
+    }
+
+    // 2. Closing.
+    let max_in = f.half_open;
+    let mut face: [Option<(usize, f32)>; 2] = [None; 2];
+    let mut done = [false; 2];
+    let budget = (max_in / robot.close_step).ceil() as u32 + 2;
+    for _ in 0..budget {
+        for i in 0..2 {
+            if done[i] {
+                continue;
+            }
+            let cand = (f.inward[i] + robot.close_step).min(max_in);
+            let pose = f.pose(i, f.down[i], cand);
+            let inward = f.inward_dir(i);
+            let hit = contacts(&world, &colliders, &pose, &shape, robot.touch_distance)
+                .into_iter()
+                .map(|(o, c)| (o, c.normal1.dot(inward)))
+                .filter(|&(_, cos)| cos >= FACE_COS)
+                .max_by(|a, b| a.1.total_cmp(&b.1));
+            if let Some(h) = hit {
+                face[i] = Some(h);
+                done[i] = true;
+                continue;
+            }
+            f.inward[i] = cand;
+            if cand >= max_in {
+                done[i] = true;
+            }
+        }
+        step(&mut world, &f, &mut steps);
+        if done[0] && done[1] {
+            break;
+        }
+    }
+
+    // 3. Grip.
+    let rests_on = |world: &PileWorld, i: usize, o: usize| {
+        contacts(
+            world,
+            &colliders,
+            &f.current(i),
+            &shape,
+            robot.touch_distance + robot.move_step,
+        )
+        .iter()
+        .any(|(k, c)| *k == o && c.normal1.dot(f.z) >= FACE_COS)
+    };
+    let cone = |o: usize| {
+        let mu = robot.pad_friction.min(models[o].friction);
+        (mu, 1.0 / (1.0 + mu * mu).sqrt())
+    };
+    let touched = [face[0].map(|h| h.0), face[1].map(|h| h.0)];
+    let grip: Result<usize, GraspOutcome> = match (face[0], face[1]) {
+        (Some((a, ca)), Some((b, cb))) if a == b => {
+            let (_, cos) = cone(a);
+            if ca >= cos && cb >= cos {
+                Ok(a)
+            } else {
+                Err(GraspOutcome::NotAntipodal)
+            }
+        }
+        (Some(_), Some(_)) => Err(GraspOutcome::TwoObjects),
+        (Some((o, c)), None) | (None, Some((o, c))) => {
+            let other = if face[0].is_some() { 1 } else { 0 };
+            if is_pinchable(&models[o]) && c >= cone(o).1 && rests_on(&world, other, o) {
+                Ok(o)
+            } else {
+                Err(GraspOutcome::OneFinger)
+            }
+        }
+        (None, None) => Err(GraspOutcome::ClosedOnAir),
+    };
+    let grip = grip.and_then(|o| {
+        let (mu, _) = cone(o);
+        let mass = world
+            .physics()
+            .bodies
+            .get(world.body(o))
+            .map_or(f32::INFINITY, |b| b.mass());
+        if mass * 9.81 <= 2.0 * mu * robot.grip_force_n {
+            Ok(o)
+        } else {
+            Err(GraspOutcome::Slipped)
+        }
+    });
+
+    // 4. Lift.
+    let before: Vec<Pose3> = world.poses();
+    let held = grip.ok();
+    if let Some(o) = held {
+        let h = world.body(o);
+        if let Some(b) = world.physics_mut().bodies.get_mut(h) {
+            b.set_body_type(RigidBodyType::KinematicPositionBased, true);
+        }
+    }
+    let n = (robot.lift / robot.move_step).ceil().max(1.0) as u32;
+    for k in 1..=(n + robot.hold_steps) {
+        f.raise = robot.lift * (k.min(n) as f32 / n as f32);
+        if let Some(o) = held {
+            let h = world.body(o);
+            let mut pose = before[o];
+            pose.translation.z += f.raise;
+            if let Some(b) = world.physics_mut().bodies.get_mut(h) {
+                b.set_next_kinematic_position(pose);
+            }
+        }
+        step(&mut world, &f, &mut steps);
+    }
+    let after = world.poses();
+    let rise = |i: usize| after[i].translation.z - before[i].translation.z;
+    let (outcome, lifted) = match grip {
+        Ok(o) if rise(o) >= robot.min_lift => (GraspOutcome::Lifted, Some(o)),
+        Ok(_) => (GraspOutcome::Slipped, None),
+        Err(e) => (e, None),
+    };
+    let carried: Vec<usize> = (0..models.len())
+        .filter(|&i| Some(i) != lifted && rise(i) >= 0.5 * robot.min_lift)
+        .collect();
+
+    // The pile settles again without the fingers and the lifted object.
+    if let Some(o) = lifted {
+        world.remove_object(o);
+    }
+    for b in f.bodies {
+        world.physics_mut().remove_body(b);
+    }
+    let report = world.settle();
+    steps += report.steps;
+    let end = world.poses();
+    let mut fell_off = Vec::new();
+    let mut out_poses = Vec::with_capacity(models.len());
+    let mut max_displacement = 0.0f32;
+    for (i, p) in end.iter().enumerate() {
+        if Some(i) == lifted {
+            out_poses.push(None);
+        } else if p.translation.z < -0.01 || !p.translation.is_finite() {
+            fell_off.push(i);
+            out_poses.push(None);
+        } else {
+            max_displacement =
+                max_displacement.max((p.translation - poses[i].translation).length());
+            out_poses.push(Some(*p));
+        }
+    }
+    Ok(Execution {
+        outcome,
+        lifted,
+        touched,
+        blocked,
+        carried,
+        poses: out_poses,
+        fell_off,
+        max_displacement,
+        steps,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::test_support::block;
+
+    fn lone_box() -> (Vec<ObjectModel>, Vec<Pose3>) {
+        (
+            vec![block(0.04, 0.02, 0.02)],
+            vec![Pose3::from_translation(Vec3::new(0.0, 0.0, 0.02))],
+        )
+    }
+
+    fn run(models: &[ObjectModel], poses: &[Pose3], cmd: GripperCommand) -> Execution {
+        execute(
+            models,
+            poses,
+            &cmd,
+            &RobotConfig::default(),
+            &PhysicsConfig::default(),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn a_lone_box_is_picked_across_its_short_side() {
+        let (m, p) = lone_box();
+        let cmd = GripperCommand::top_down([0.0, 0.0, 0.02], std::f32::consts::FRAC_PI_2, 0.056);
+        let e = run(&m, &p, cmd);
+        assert_eq!(e.outcome, GraspOutcome::Lifted, "{e:?}");
+        assert_eq!(e.lifted, Some(0));
+        assert_eq!(e.poses, vec![None]);
+        // Along its long side (8 cm) it does not fit the 75 mm gripper: both fingers
+        // land on its top.
+        let cmd = GripperCommand::top_down([0.0, 0.0, 0.02], 0.0, 0.075);
+        let e = run(&m, &p, cmd);
+        assert_ne!(e.outcome, GraspOutcome::Lifted, "{e:?}");
+        assert!(e.blocked[0] && e.blocked[1]);
+    }
+
+    #[test]
+    fn a_grasp_beside_the_box_closes_on_air() {
+        let (m, p) = lone_box();
+        let cmd = GripperCommand::top_down([0.0, 0.12, 0.02], std::f32::consts::FRAC_PI_2, 0.05);
+        let e = run(&m, &p, cmd);
+        assert_eq!(e.outcome, GraspOutcome::ClosedOnAir, "{e:?}");
+        assert!(e.lifted.is_none());
+        let rest = e.poses[0].unwrap();
+        assert!(
+            (rest.translation - p[0].translation).length() < 0.002,
+            "{rest:?}"
+        );
+    }
+
+    #[test]
+    fn grasping_the_bottom_of_a_stack_lifts_it_while_covered() {
+        use crate::labels::{LabelConfig, relations};
+        use crate::placed::PlacedPile;
+        let models = vec![block(0.04, 0.02, 0.02), block(0.015, 0.015, 0.01)];
+        let poses = vec![
+            Pose3::from_translation(Vec3::new(0.0, 0.0, 0.02)),
+            Pose3::from_translation(Vec3::new(0.02, 0.0, 0.0502)),
+        ];
+        let placed = PlacedPile::new(&models, &poses).unwrap();
+        let rels = relations(&placed, &LabelConfig::default());
+        assert!(
+            rels.iter().any(|r| r.parent == 0 && r.child == 1),
+            "{rels:?}"
+        );
+        // Aimed at the bottom box beside the top one: the lift succeeds physically, which
+        // the trial rules count as "grasped while covered" (bench::trial).
+        let cmd = GripperCommand::top_down([-0.02, 0.0, 0.02], std::f32::consts::FRAC_PI_2, 0.056);
+        let e = run(&models, &poses, cmd);
+        assert_eq!(e.outcome, GraspOutcome::Lifted, "{e:?}");
+        assert_eq!(e.lifted, Some(0));
+    }
+
+    #[test]
+    fn a_notebook_lying_flat_is_pinched_at_its_edge() {
+        use mtgrasp_data::{VMRD_CLASSES, class_index};
+        let c = class_index(&VMRD_CLASSES, "notebook").unwrap();
+        let m = crate::library::generate(c, &mut crate::rng::pile_rng(3, 0, 0, 0)).unwrap();
+        let (lo, hi) = m.local_aabb();
+        assert!(hi.y - lo.y > 0.06, "wider than the gripper");
+        let poses = vec![Pose3::from_translation(Vec3::new(0.0, 0.0, -lo.z))];
+        let top = hi.z - lo.z;
+        let edge = hi.y;
+        let pinch = GripperCommand::top_down(
+            [0.0, edge - 0.0035, (top - 0.02).max(0.001)],
+            std::f32::consts::FRAC_PI_2,
+            0.023,
+        );
+        let e = run(std::slice::from_ref(&m), &poses, pinch);
+        assert_eq!(e.outcome, GraspOutcome::Lifted, "{e:?}");
+        // Across its middle it is too wide: both fingers land on it.
+        let across =
+            GripperCommand::top_down([0.0, 0.0, 0.001], std::f32::consts::FRAC_PI_2, 0.075);
+        let e = run(std::slice::from_ref(&m), &poses, across);
+        assert_ne!(e.outcome, GraspOutcome::Lifted, "{e:?}");
+    }
+
+    #[test]
+    fn executing_is_deterministic() {
+        let (m, p) = lone_box();
+        let cmd = GripperCommand::top_down([0.003, 0.004, 0.02], 1.4, 0.06);
+        assert_eq!(run(&m, &p, cmd), run(&m, &p, cmd));
+    }
+}
