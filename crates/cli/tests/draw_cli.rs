@@ -94,51 +94,27 @@ fn draw_with_a_target_and_bad_input() {
         .filter(|&(x, y)| pixel(&img, x, y) == [255, 255, 255])
         .count();
     assert!(whites > 40, "{whites}");
-    // A corrupt image is an error naming it.
-    std::fs::write(images.join("00001.jpg"), b"not a jpeg").unwrap();
-    mtgrasp()
-        .args(["draw", "--pred"])
-        .arg(&pred)
-        .arg("--images")
-        .arg(&images)
-        .arg("--out")
-        .arg(&out)
-        .assert()
-        .failure()
-        .stderr(predicate::str::contains("00001.jpg"));
-    mtgrasp()
-        .args(["draw", "--pred"])
-        .arg(&pred)
-        .arg("--images")
-        .arg(dir.path().join("nope"))
-        .arg("--out")
-        .arg(&out)
-        .assert()
-        .failure()
-        .stderr(predicate::str::contains("not a folder"));
-    // The pictures never go into the image folder (nor its data set's), nor onto a file.
-    for into in [images.clone(), dir.path().to_path_buf()] {
+    // `mtgrasp draw` of `pred` from `images` into `out`, expected to fail with `message`.
+    let fails = |images: &Path, out: &Path, message: &str| {
         mtgrasp()
             .args(["draw", "--pred"])
             .arg(&pred)
             .arg("--images")
-            .arg(&into)
+            .arg(images)
             .arg("--out")
-            .arg(&images)
+            .arg(out)
             .assert()
             .failure()
-            .stderr(predicate::str::contains("--out is the image folder"));
-    }
-    mtgrasp()
-        .args(["draw", "--pred"])
-        .arg(&pred)
-        .arg("--images")
-        .arg(&images)
-        .arg("--out")
-        .arg(&pred)
-        .assert()
-        .failure()
-        .stderr(predicate::str::contains("--out must be a folder"));
+            .stderr(predicate::str::contains(message.to_string()));
+    };
+    // A corrupt image is an error naming it.
+    std::fs::write(images.join("00001.jpg"), b"not a jpeg").unwrap();
+    fails(&images, &out, "00001.jpg");
+    fails(&dir.path().join("nope"), &out, "not a folder");
+    // The pictures never go into the image folder (nor its data set's), nor onto a file.
+    fails(&images, &images, "--out is the image folder");
+    fails(dir.path(), &images, "--out is the image folder");
+    fails(&images, &pred, "--out must be a folder");
     assert_eq!(
         std::fs::read_to_string(&pred).unwrap(),
         RECORDS.lines().next().unwrap()

@@ -18,6 +18,15 @@ fn weights(dir: &Path, name: &str, cfg: &ModelConfig) -> PathBuf {
     p
 }
 
+/// A random-weight tiny VMRD network (64 px input) saved in `dir`.
+fn tiny_vmrd_weights(dir: &Path) -> PathBuf {
+    weights(
+        dir,
+        "vmrd.safetensors",
+        &ModelConfig::tiny_vmrd(64, &mtgrasp_data::VMRD_CLASSES),
+    )
+}
+
 fn image(path: &Path, w: u32, h: u32) {
     let px: Vec<u8> = (0..w * h)
         .flat_map(|i| [(i % w * 3 % 256) as u8, (i / w * 5 % 256) as u8, 90])
@@ -28,11 +37,7 @@ fn image(path: &Path, w: u32, h: u32) {
 #[test]
 fn predicts_a_folder_of_any_size_with_a_pick_plan() {
     let root = tempfile::tempdir().unwrap();
-    let w = weights(
-        root.path(),
-        "vmrd.safetensors",
-        &ModelConfig::tiny_vmrd(64, &mtgrasp_data::VMRD_CLASSES),
-    );
+    let w = tiny_vmrd_weights(root.path());
     let imgs = root.path().join("imgs");
     std::fs::create_dir_all(&imgs).unwrap();
     image(&imgs.join("00001.jpg"), 120, 80);
@@ -83,11 +88,7 @@ fn predicts_a_folder_of_any_size_with_a_pick_plan() {
 #[test]
 fn predict_and_plan_on_its_output_agree() {
     let root = tempfile::tempdir().unwrap();
-    let w = weights(
-        root.path(),
-        "vmrd.safetensors",
-        &ModelConfig::tiny_vmrd(64, &mtgrasp_data::VMRD_CLASSES),
-    );
+    let w = tiny_vmrd_weights(root.path());
     let img = root.path().join("00001.png");
     image(&img, 96, 72);
     let predict = |out: &Path, min_score: &str| {
@@ -141,11 +142,7 @@ fn predict_and_plan_on_its_output_agree() {
 #[test]
 fn bad_images_in_a_folder_are_reported_and_outputs_never_overwrite_inputs() {
     let root = tempfile::tempdir().unwrap();
-    let w = weights(
-        root.path(),
-        "vmrd.safetensors",
-        &ModelConfig::tiny_vmrd(64, &mtgrasp_data::VMRD_CLASSES),
-    );
+    let w = tiny_vmrd_weights(root.path());
     let imgs = root.path().join("imgs");
     std::fs::create_dir_all(&imgs).unwrap();
     image(&imgs.join("00001.png"), 80, 60);
