@@ -37,6 +37,8 @@ enum Command {
     Serve(cmd::serve::ServeArgs),
     /// Simulate piles of objects and write a labelled data set.
     Synth(cmd::synth::SynthArgs),
+    /// The paper's robot experiments in the simulator: closed-loop target picking.
+    SimBench(cmd::sim_bench::SimBenchArgs),
     /// The whole pipeline on built-in synthetic data: synth, train, predict, eval, plan.
     Demo(cmd::demo::DemoArgs),
 }
@@ -53,6 +55,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         Command::Predict(a) => cmd::predict::run(a),
         Command::Serve(a) => cmd::serve::run(a),
         Command::Synth(a) => cmd::synth::run(a),
+        Command::SimBench(a) => cmd::sim_bench::run(a),
         Command::Demo(a) => cmd::demo::run(a),
     }
 }

@@ -8,6 +8,7 @@ pub mod eval;
 pub mod plan;
 pub mod predict;
 pub mod serve;
+pub mod sim_bench;
 pub mod synth;
 pub mod train;
 
