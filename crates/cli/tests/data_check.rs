@@ -52,6 +52,15 @@ fn broken_vmrd_set_fails_and_lists_errors() {
         .failure()
         .stdout(predicate::str::contains("errors (8, first 2 listed)"))
         .stdout(predicate::str::contains("missing image").not());
+    // --max-problems 0 lists none and does not point at a list above.
+    mtgrasp()
+        .args(["data", "check", "--max-problems", "0"])
+        .arg(dir.path())
+        .assert()
+        .failure()
+        .stdout(predicate::str::contains("errors: 8 (none listed"))
+        .stderr(predicate::str::contains("listed above").not())
+        .stderr(predicate::str::contains("rerun without --max-problems 0"));
 }
 
 #[test]

@@ -85,6 +85,10 @@ pub fn check(a: CheckArgs) -> anyhow::Result<ExitCode> {
                 continue;
             }
             let shown = list.len().min(a.max_problems);
+            if shown == 0 {
+                println!("\n{title}: {} (none listed: --max-problems 0)", list.len());
+                continue;
+            }
             println!("\n{title} ({}, first {shown} listed):", list.len());
             for p in &list[..shown] {
                 println!("  {p}");
@@ -98,8 +102,15 @@ pub fn check(a: CheckArgs) -> anyhow::Result<ExitCode> {
         );
     }
     if report.is_broken() {
+        let listed = if a.json {
+            " (in the JSON above)"
+        } else if a.max_problems == 0 {
+            " (rerun without --max-problems 0 to list them)"
+        } else {
+            " (the first listed above)"
+        };
         anyhow::bail!(
-            "{}: broken data set: {} errors (the first listed above)",
+            "{}: broken data set: {} errors{listed}",
             a.dir.display(),
             errors.len()
         );
