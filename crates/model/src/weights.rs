@@ -45,6 +45,52 @@ fn read_file(path: &Path) -> Result<Vec<u8>, ModelError> {
         .map_err(|e| ModelError::weights(path, format!("cannot read weights: {}", e.message)))
 }
 
+/// The same safetensors file with its JSON header's keys in sorted order (the metadata is
+/// a hash map in burn and in `safetensors`, so its order changes from run to run): the
+/// same network always gives the same bytes. The header keeps its length (padding with
+/// spaces, as the format allows), so the tensor data is untouched; should the sorted
+/// header not fit (it cannot: the same keys and values), the bytes are returned as they
+/// were.
+fn canonical_header(bytes: Vec<u8>) -> Vec<u8> {
+    fn sorted(v: serde_json::Value) -> serde_json::Value {
+        match v {
+            serde_json::Value::Object(m) => {
+                let map: BTreeMap<String, serde_json::Value> =
+                    m.into_iter().map(|(k, v)| (k, sorted(v))).collect();
+                serde_json::Value::Object(map.into_iter().collect())
+            }
+            other => other,
+        }
+    }
+    let Some(len) = bytes
+        .get(..8)
+        .and_then(|b| <[u8; 8]>::try_from(b).ok())
+        .map(|b| u64::from_le_bytes(b) as usize)
+    else {
+        return bytes;
+    };
+    let Some(header) = bytes.get(8..8 + len) else {
+        return bytes;
+    };
+    let Ok(value) = serde_json::from_slice::<serde_json::Value>(header) else {
+        return bytes;
+    };
+    // serde_json's map keeps insertion order only with its `preserve_order` feature;
+    // writing the keys from a BTreeMap sorts them either way.
+    let Ok(mut text) = serde_json::to_vec(&sorted(value)) else {
+        return bytes;
+    };
+    if text.len() > len {
+        return bytes;
+    }
+    text.resize(len, b' ');
+    let mut out = Vec::with_capacity(bytes.len());
+    out.extend_from_slice(&bytes[..8]);
+    out.extend_from_slice(&text);
+    out.extend_from_slice(&bytes[8 + len..]);
+    out
+}
+
 fn parse_info(
     path: &Path,
     bytes: &[u8],
@@ -151,9 +197,10 @@ impl MultiTaskNet {
         }
         self.save_into(&mut store)
             .map_err(|e| ModelError::Outputs(format!("collecting the weights: {e}")))?;
-        store
+        let bytes = store
             .get_bytes()
-            .map_err(|e| ModelError::Outputs(format!("collecting the weights: {e}")))
+            .map_err(|e| ModelError::Outputs(format!("collecting the weights: {e}")))?;
+        Ok(canonical_header(bytes))
     }
 
     /// Saves the network to `path` atomically, with its configuration in the metadata.

@@ -355,3 +355,22 @@ fn multi_task_network_trains_on_vmrd_format_and_is_scored_with_map_g() {
     let e = run_error(&c, quiet());
     assert!(e.contains("classes"), "{e}");
 }
+
+/// The same run twice gives a byte-identical weights file (tensors, and the metadata in a
+/// stable order). The optimiser state and parameter ids are not compared: burn draws
+/// parameter ids at random, and the optimiser state is keyed by them.
+#[test]
+fn checkpoints_are_byte_reproducible() {
+    let root = tempfile::tempdir().unwrap();
+    let d = data(root.path(), false);
+    let (a, b) = (root.path().join("a"), root.path().join("b"));
+    for out in [&a, &b] {
+        let _g = INIT.lock().unwrap();
+        run(&config(&d, out, 1), quiet()).unwrap();
+    }
+    let read = |out: &Path| std::fs::read(checkpoint_dir(out, "last").join(MODEL_FILE)).unwrap();
+    assert!(
+        read(&a) == read(&b),
+        "{MODEL_FILE} differs between two identical runs"
+    );
+}
