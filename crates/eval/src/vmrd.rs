@@ -91,12 +91,18 @@ impl VmrdOptions {
         if !(self.box_iou_threshold.is_finite() && (0.0..1.0).contains(&self.box_iou_threshold)) {
             return bad("box IoU threshold", self.box_iou_threshold);
         }
-        if !self.min_score.is_finite() {
-            return bad("minimum score", f64::from(self.min_score));
-        }
-        if !self.relation_min_score.is_finite() {
-            return bad("relation minimum score", f64::from(self.relation_min_score));
-        }
+        // Scores are probabilities: the same [0, 1] range as every other command's.
+        let score = |what: &str, v: f32| {
+            if (0.0..=1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err(EvalError::InvalidOptions(format!(
+                    "{what} must be a score in [0, 1], got {v}"
+                )))
+            }
+        };
+        score("minimum score", self.min_score)?;
+        score("relation minimum score", self.relation_min_score)?;
         if self.max_per_image == 0 {
             return Err(EvalError::InvalidOptions(
                 "max_per_image must be at least 1".into(),
@@ -426,6 +432,20 @@ mod tests {
 
     const A: [f64; 4] = [10.0, 10.0, 109.0, 109.0];
     const B: [f64; 4] = [200.0, 10.0, 299.0, 109.0];
+
+    #[test]
+    fn scores_out_of_range_are_refused() {
+        for (min, rel) in [(-0.1, 0.5), (1.5, 0.5), (0.01, 2.0), (f32::NAN, 0.5)] {
+            let o = VmrdOptions {
+                min_score: min,
+                relation_min_score: rel,
+                ..VmrdOptions::default()
+            };
+            let e = o.validate().unwrap_err().to_string();
+            assert!(e.contains("must be a score in [0, 1]"), "{e}");
+        }
+        VmrdOptions::default().validate().unwrap();
+    }
 
     #[test]
     fn perfect_predictions_score_one() {
