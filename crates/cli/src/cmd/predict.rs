@@ -3,7 +3,7 @@
 
 use clap::Args;
 use mtgrasp_infer::predict::{PredictRequest, predict_images};
-use mtgrasp_scene::{PickPlan, PostprocessConfig, Target};
+use mtgrasp_scene::{PickPlan, Target};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -32,12 +32,10 @@ pub struct PredictArgs {
     /// burn backend: flex (CPU), cuda, cuda:N, wgpu.
     #[arg(long, default_value = "flex")]
     pub device: String,
-    /// Keep objects whose score is above this.
-    #[arg(long, default_value_t = PostprocessConfig::default().object_score_threshold)]
-    pub object_threshold: f32,
-    /// Keep grasps whose score is above this.
-    #[arg(long, default_value_t = PostprocessConfig::default().grasp_score_threshold)]
-    pub grasp_threshold: f32,
+    /// Post-processing thresholds (the answer / pictures show what scores above
+    /// min_score among what they keep).
+    #[command(flatten)]
+    pub thresholds: super::ScoreThresholds,
     /// The pictures and the pick plan show objects and grasps scoring above this, what a
     /// robot should act on (Darknet's default detection threshold); the predictions file
     /// keeps everything above --object-threshold / --grasp-threshold for `mtgrasp eval`.
@@ -87,11 +85,7 @@ fn print_plan(plan: &PickPlan) {
 
 /// Runs `mtgrasp predict`.
 pub fn run(a: PredictArgs) -> anyhow::Result<ExitCode> {
-    let postprocess = PostprocessConfig {
-        object_score_threshold: a.object_threshold,
-        grasp_score_threshold: a.grasp_threshold,
-        ..PostprocessConfig::default()
-    };
+    let postprocess = a.thresholds.postprocess();
     let req = PredictRequest {
         weights: a.weights,
         image: a.image,

@@ -2,7 +2,6 @@
 //! `mtgrasp_serve`; the server is in that crate.
 
 use clap::Args;
-use mtgrasp_scene::PostprocessConfig;
 use mtgrasp_serve::{Limits, ServeConfig};
 use std::io::Write;
 use std::net::SocketAddr;
@@ -40,12 +39,10 @@ pub struct ServeArgs {
     /// Per-request timeout in seconds (504 beyond it).
     #[arg(long, default_value_t = Limits::default().timeout.as_secs_f64())]
     pub timeout: f64,
-    /// Keep objects whose score is above this (the answer shows those above min_score).
-    #[arg(long, default_value_t = PostprocessConfig::default().object_score_threshold)]
-    pub object_threshold: f32,
-    /// Keep grasps whose score is above this.
-    #[arg(long, default_value_t = PostprocessConfig::default().grasp_score_threshold)]
-    pub grasp_threshold: f32,
+    /// Post-processing thresholds (the answer / pictures show what scores above
+    /// min_score among what they keep).
+    #[command(flatten)]
+    pub thresholds: super::ScoreThresholds,
 }
 
 /// Runs `mtgrasp serve` until SIGTERM or Ctrl-C (requests in flight are finished).
@@ -53,11 +50,7 @@ pub fn run(a: ServeArgs) -> anyhow::Result<ExitCode> {
     if !(a.timeout.is_finite() && a.timeout > 0.0) {
         anyhow::bail!("--timeout must be a positive number of seconds");
     }
-    let postprocess = PostprocessConfig {
-        object_score_threshold: a.object_threshold,
-        grasp_score_threshold: a.grasp_threshold,
-        ..PostprocessConfig::default()
-    };
+    let postprocess = a.thresholds.postprocess();
     let cfg = ServeConfig {
         addr: a.addr,
         device: a.device,

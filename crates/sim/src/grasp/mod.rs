@@ -433,17 +433,21 @@ fn collisions(pile: &PlacedPile, g3: &Grasp3d, g: &GripperConfig) -> Verdict {
     if g3.centre[2] < g.table_clearance * 0.999 {
         return Verdict::FingerCollision;
     }
-    let boxes = gripper_boxes(g3, g, pile.top() + 0.01);
+    boxes_clear(pile, g3.object, &gripper_boxes(g3, g, pile.top() + 0.01))
+}
+
+/// Whether the gripper's boxes (`[finger, finger, between the fingers, palm]`, as
+/// [`gripper_boxes`] and the pinch's boxes give them) are free: the fingers and the palm
+/// must miss every part, the space between the fingers everything but `object`. Parry
+/// intersection tests after a bounding-sphere-versus-box rejection.
+pub(crate) fn boxes_clear(pile: &PlacedPile, object: usize, boxes: &[(Pose3, Vec3); 4]) -> Verdict {
     for (k, (pose, half)) in boxes.iter().enumerate() {
         let cub = Cuboid::new(*half);
         let r = half.length();
         for part in &pile.parts {
-            // Fingers and palm must miss everything; the space between the fingers must
-            // hold nothing but the target.
-            if k == 2 && part.object == g3.object {
+            if k == 2 && part.object == object {
                 continue;
             }
-            // Bounding-sphere-versus-box rejection before the exact test.
             let c = pose.translation;
             if c.cmplt(part.aabb.0 - Vec3::splat(r)).any()
                 || c.cmpgt(part.aabb.1 + Vec3::splat(r)).any()

@@ -28,8 +28,6 @@ use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use rapier3d::glamx::Quat;
 use rapier3d::math::{Pose3, Vec3};
-use rapier3d::parry::query;
-use rapier3d::parry::shape::Cuboid;
 
 /// The classes that get pinch grasps.
 pub const PINCH_CLASSES: [&str; 4] = ["notebook", "paper", "towel", "card"];
@@ -170,32 +168,7 @@ fn pinch_boxes(g3: &Grasp3d, g: &GripperConfig, top: f32) -> [(Pose3, Vec3); 4] 
 
 /// Checks 1-3 of the module doc with parry intersection tests.
 fn collisions(pile: &PlacedPile, g3: &Grasp3d, g: &GripperConfig) -> Verdict {
-    let boxes = pinch_boxes(g3, g, pile.top() + 0.01);
-    for (k, (pose, half)) in boxes.iter().enumerate() {
-        let cub = Cuboid::new(*half);
-        for part in &pile.parts {
-            if k == 2 && part.object == g3.object {
-                continue;
-            }
-            let r = half.length();
-            let c = pose.translation;
-            if c.cmplt(part.aabb.0 - Vec3::splat(r)).any()
-                || c.cmpgt(part.aabb.1 + Vec3::splat(r)).any()
-            {
-                continue;
-            }
-            if query::intersection_test(pose, &cub, &part.pose, &*part.shape)
-                .is_ok_and(|i| i.intersecting)
-            {
-                return if k == 2 {
-                    Verdict::OtherObjectInHand
-                } else {
-                    Verdict::FingerCollision
-                };
-            }
-        }
-    }
-    Verdict::Ok
+    super::boxes_clear(pile, g3.object, &pinch_boxes(g3, g, pile.top() + 0.01))
 }
 
 /// Re-checks a kept pinch from its stored fields: it fits the gripper, the sheet is under
