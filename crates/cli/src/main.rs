@@ -73,8 +73,47 @@ fn main() -> ExitCode {
     match dispatch(cli.command) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", error_text(&e));
             ExitCode::FAILURE
         }
+    }
+}
+
+/// An error and its causes as one line, `outer: cause: cause`, leaving out a cause whose
+/// text the line already holds: an error that quotes its source (`post-processing: {0}`)
+/// and also reports it as its source would otherwise print it twice.
+fn error_text(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if text.is_empty() || out.contains(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, thiserror::Error)]
+    #[error("post-processing: {0}")]
+    struct Quoting(#[from] std::io::Error);
+
+    #[test]
+    fn error_text_prints_each_cause_once() {
+        let inner = std::io::Error::other("object 3 scores 0.1");
+        let e = anyhow::Error::new(Quoting(inner)).context("plan for image 7");
+        assert_eq!(
+            error_text(&e),
+            "plan for image 7: post-processing: object 3 scores 0.1"
+        );
+        let plain = anyhow::anyhow!("inner").context("outer");
+        assert_eq!(error_text(&plain), "outer: inner");
     }
 }

@@ -49,3 +49,43 @@ fn tiny_demo_runs_the_whole_chain() {
     // Running it again resumes every step: the finished training is not redone.
     run().stdout(predicate::str::contains("--resume"));
 }
+
+/// Every argument is checked before the first scene is simulated: each mistake fails at
+/// once, with nothing written.
+#[test]
+fn demo_checks_every_argument_before_the_first_scene() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo");
+    let fails = |extra: &[&str], message: &str| {
+        mtgrasp()
+            .arg("demo")
+            .args(extra)
+            .arg("--out")
+            .arg(&out)
+            .assert()
+            .failure()
+            .stderr(predicate::str::contains(message.to_string()));
+        assert!(!out.exists(), "{extra:?} wrote {}", out.display());
+    };
+    fails(
+        &["--target", "spaceship"],
+        "unknown target class \"spaceship\"",
+    );
+    fails(
+        &["--classes", "box,apple", "--target", "cup"],
+        "known classes: box, apple",
+    );
+    fails(&["--classes", "box,spoon"], "--classes");
+    fails(&["--scenes", "1"], "--scenes must be 2");
+    fails(&["--epochs", "0"], "train.epochs");
+    fails(&["--device", "tpu"], "--device");
+    let file = dir.path().join("a-file");
+    std::fs::write(&file, b"x").unwrap();
+    mtgrasp()
+        .args(["demo", "--out"])
+        .arg(&file)
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("--out must be a folder"));
+    assert_eq!(std::fs::read(&file).unwrap(), b"x");
+}

@@ -94,6 +94,18 @@ fn draw_with_a_target_and_bad_input() {
         .filter(|&(x, y)| pixel(&img, x, y) == [255, 255, 255])
         .count();
     assert!(whites > 40, "{whites}");
+    // An unknown target class is refused as on plan and predict, before any drawing.
+    mtgrasp()
+        .args(["draw", "--target", "spaceship", "--pred"])
+        .arg(&pred)
+        .arg("--images")
+        .arg(&images)
+        .arg("--out")
+        .arg(dir.path().join("out2"))
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("unknown target class"));
+    assert!(!dir.path().join("out2").exists());
     // `mtgrasp draw` of `pred` from `images` into `out`, expected to fail with `message`.
     let fails = |images: &Path, out: &Path, message: &str| {
         mtgrasp()

@@ -150,6 +150,12 @@ fn record_choice_and_errors() {
         .failure()
         .stderr(predicate::str::contains("bad.jsonl:2:"));
     plan(&pred, &["--target", "box", "--last-seen", "1,2,3"]).failure();
+    // A class that is neither a VMRD class nor in the file is an error, as on predict.
+    plan(&pred, &["--target", "spaceship", "--image", "00001"])
+        .failure()
+        .stderr(predicate::str::contains(
+            "unknown target class \"spaceship\"",
+        ));
     plan(&dir.path().join("missing.jsonl"), &["--target", "box"])
         .failure()
         .stderr(predicate::str::contains("missing.jsonl"));

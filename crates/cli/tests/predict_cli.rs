@@ -81,6 +81,22 @@ fn predicts_a_folder_of_any_size_with_a_pick_plan() {
     }
     assert!(out.join("00001.png").is_file() && out.join("00002.png").is_file());
     assert!(out.join("00001.plan.json").is_file());
+    // A class the network does not know is refused before any image is read.
+    let other = root.path().join("other");
+    mtgrasp()
+        .args(["predict", "--weights"])
+        .arg(&w)
+        .arg("--image")
+        .arg(&imgs)
+        .args(["--target", "spaceship", "--out"])
+        .arg(&other)
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains(
+            "unknown target class \"spaceship\"",
+        ))
+        .stderr(predicate::str::contains("known classes:"));
+    assert!(!other.join("predictions.jsonl").exists());
 }
 
 /// `predict --target` and `plan --pred` on the predictions file it wrote share one

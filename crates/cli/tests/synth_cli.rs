@@ -171,19 +171,19 @@ fn existing_data_sets_are_never_overwritten_by_accident() {
             .args(extra)
             .assert()
     };
-    synth(&["--scenes", "2"]).success();
+    synth(&["--scenes", "3"]).success();
     let before = files(&out);
-    synth(&["--scenes", "2"])
+    synth(&["--scenes", "3"])
         .failure()
         .stderr(predicate::str::contains("is not empty"))
         .stderr(predicate::str::contains("synth.json"));
     assert_eq!(files(&out), before);
-    synth(&["--scenes", "1", "--resume"])
+    synth(&["--scenes", "2", "--resume"])
         .failure()
         .stderr(predicate::str::contains("orphaned"));
-    synth(&["--scenes", "2", "--force"]).success();
+    synth(&["--scenes", "3", "--force"]).success();
     assert_eq!(files(&out), before);
-    synth(&["--scenes", "2", "--force", "--threads", "100000"])
+    synth(&["--scenes", "3", "--force", "--threads", "100000"])
         .failure()
         .stderr(predicate::str::contains("threads"));
 }

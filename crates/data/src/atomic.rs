@@ -35,6 +35,31 @@ pub fn write_atomic(
     })
 }
 
+/// Checks that `path` can be an output folder: it is a folder, or does not exist yet and
+/// the nearest part of it that exists is a folder. Otherwise the error says which part is
+/// a file (instead of the system's "File exists" when the folder is made). `flag` names
+/// the option or setting in the message (`--out`, `train.out`).
+pub fn check_output_folder(path: &Path, flag: &str) -> Result<(), DataError> {
+    let Some(existing) = path
+        .ancestors()
+        .find(|p| !p.as_os_str().is_empty() && p.exists())
+    else {
+        return Ok(());
+    };
+    if existing.is_dir() {
+        return Ok(());
+    }
+    let message = if existing == path {
+        format!("{flag} must be a folder, and this is a file")
+    } else {
+        format!(
+            "{flag} must be a folder, and {} is a file",
+            existing.display()
+        )
+    };
+    Err(DataError::file(path, message))
+}
+
 /// [`write_atomic`] for a byte buffer.
 pub fn write_atomic_bytes(path: &Path, bytes: &[u8]) -> Result<(), DataError> {
     write_atomic(path, |w| w.write_all(bytes))
@@ -57,5 +82,26 @@ mod tests {
         assert_eq!(std::fs::read(&p).unwrap(), b"old");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
         write_atomic_bytes(&dir.path().join("sub/b.txt"), b"new").unwrap();
+    }
+
+    #[test]
+    fn output_folder_check_names_the_file_in_the_way() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("f.txt");
+        std::fs::write(&file, b"x").unwrap();
+        assert!(check_output_folder(dir.path(), "--out").is_ok());
+        assert!(check_output_folder(&dir.path().join("new/deeper"), "--out").is_ok());
+        let e = check_output_folder(&file, "--out").unwrap_err().to_string();
+        assert!(
+            e.contains("--out must be a folder, and this is a file"),
+            "{e}"
+        );
+        let e = check_output_folder(&file.join("run"), "train.out")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("train.out must be a folder") && e.contains("f.txt is a file"),
+            "{e}"
+        );
     }
 }

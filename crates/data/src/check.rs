@@ -444,7 +444,8 @@ fn check_sample(root: &Path, s: &Sample, opts: &CheckOptions, problems: &mut Vec
         problems.push(Problem::error(e));
     }
     let size = if opts.decode_images {
-        match crate::image_io::load_rgb(&s.image_path) {
+        // The network's policy: a grey image is refused by training and predict alike.
+        match crate::image_io::load_network_rgb(&s.image_path) {
             Ok(img) => Some(img.dimensions()),
             Err(e) => {
                 problems.push(Problem::error(e));

@@ -235,6 +235,53 @@ impl DepthImage {
     }
 }
 
+/// Largest image side any image file may have, pixels (checked from the header, before
+/// decoding).
+pub const MAX_IMAGE_SIDE: u32 = 16384;
+/// Largest image area any image file may have, pixels (32 Mi: a 7680 x 4320 frame fits),
+/// checked from the header before decoding: a small file that claims a huge image (a
+/// "decompression bomb") is refused at once instead of taking seconds and gigabytes.
+pub const MAX_IMAGE_PIXELS: u64 = 32 << 20;
+
+/// Checks an image size from a header against [`MAX_IMAGE_SIDE`] and [`MAX_IMAGE_PIXELS`].
+fn check_image_size(path: &Path, w: u32, h: u32) -> Result<(), DataError> {
+    if w > MAX_IMAGE_SIDE || h > MAX_IMAGE_SIDE || u64::from(w) * u64::from(h) > MAX_IMAGE_PIXELS {
+        return Err(DataError::file(
+            path,
+            format!(
+                "the image is {w}x{h}; at most {MAX_IMAGE_SIDE} pixels a side and {MAX_IMAGE_PIXELS} pixels are read"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Decodes an image file's bytes (format guessed from the content, `format` when given):
+/// the size is read from the header and checked first, then the pixels are decoded under
+/// the `image` crate's allocation limits. `path` names the source in errors.
+fn decode_image(
+    bytes: &[u8],
+    path: &Path,
+    format: Option<ImageFormat>,
+) -> Result<image::DynamicImage, DataError> {
+    let reader = |what: &str| -> Result<image::ImageReader<Cursor<&[u8]>>, DataError> {
+        let r = image::ImageReader::new(Cursor::new(bytes));
+        match format {
+            Some(f) => Ok(image::ImageReader::with_format(r.into_inner(), f)),
+            None => r
+                .with_guessed_format()
+                .map_err(|e| DataError::file(path, format!("cannot {what} image: {e}"))),
+        }
+    };
+    let (w, h) = reader("read the")?
+        .into_dimensions()
+        .map_err(|e| DataError::file(path, format!("cannot read image header: {e}")))?;
+    check_image_size(path, w, h)?;
+    reader("decode the")?
+        .decode()
+        .map_err(|e| DataError::file(path, format!("cannot decode image: {e}")))
+}
+
 /// Reads the size `(width, height)` of an image from its header, without decoding it.
 pub fn image_dimensions(path: &Path) -> Result<(u32, u32), DataError> {
     image::ImageReader::open(path)
@@ -248,22 +295,42 @@ pub fn image_dimensions(path: &Path) -> Result<(u32, u32), DataError> {
 /// Loads an 8-bit RGB image (PNG, JPEG or TIFF; grey, alpha and 16-bit images are
 /// converted). A missing, corrupt or truncated file is an error naming it.
 pub fn load_rgb(path: &Path) -> Result<RgbImage, DataError> {
-    let reader = image::ImageReader::open(path)
-        .map_err(|e| DataError::io(path, e))?
-        .with_guessed_format()
-        .map_err(|e| DataError::io(path, e))?;
-    let img = reader
-        .decode()
-        .map_err(|e| DataError::file(path, format!("cannot decode image: {e}")))?;
-    Ok(img.into_rgb8())
+    Ok(load_image(path)?.into_rgb8())
+}
+
+/// An image as the network takes it, the one policy of training and inference: colour
+/// (RGB, 8 bits); an alpha channel is dropped and 16-bit colour scaled to 8 bits, but an
+/// image with fewer than three channels (grey) is refused: the networks learn from colour,
+/// and a grey image copied into three channels is not what they saw. The error says so.
+pub fn colour_for_network(img: &image::DynamicImage) -> Result<RgbImage, String> {
+    let ch = img.color().channel_count();
+    if ch < 3 {
+        return Err(format!(
+            "image has {ch} channel(s) ({:?}); the network takes a colour (RGB) image",
+            img.color()
+        ));
+    }
+    Ok(img.to_rgb8())
+}
+
+/// Loads a colour image for the network (training, validation): [`load_rgb`] with the
+/// policy of [`colour_for_network`] (a grey image is an error naming the file).
+pub fn load_network_rgb(path: &Path) -> Result<RgbImage, DataError> {
+    colour_for_network(&load_image(path)?).map_err(|m| DataError::file(path, m))
+}
+
+/// Loads an image file as it is (any channels), bounded like every reader here: the file
+/// size ([`crate::bounded::MAX_IMAGE_FILE_BYTES`]) and the image size from its header
+/// ([`MAX_IMAGE_SIDE`], [`MAX_IMAGE_PIXELS`]) are checked before anything is decoded.
+pub fn load_image(path: &Path) -> Result<image::DynamicImage, DataError> {
+    let bytes = crate::bounded::read_limited(path, crate::bounded::MAX_IMAGE_FILE_BYTES)?;
+    decode_image(&bytes, path, None)
 }
 
 /// Decodes an RGB image from bytes (PNG, JPEG or TIFF); `path` only names the source in
 /// errors.
 pub fn decode_rgb(bytes: &[u8], path: &Path) -> Result<RgbImage, DataError> {
-    image::load_from_memory(bytes)
-        .map(|i| i.into_rgb8())
-        .map_err(|e| DataError::file(path, format!("cannot decode image: {e}")))
+    Ok(decode_image(bytes, path, None)?.into_rgb8())
 }
 
 /// Loads a depth image in metres, by extension: `.tif`/`.tiff` (float metres, or 16-bit
@@ -303,6 +370,7 @@ pub fn decode_depth_tiff(bytes: &[u8], path: &Path) -> Result<DepthImage, DataEr
     let bad = |e: tiff::TiffError| DataError::file(path, format!("cannot decode TIFF: {e}"));
     let mut dec = Decoder::new(Cursor::new(bytes)).map_err(bad)?;
     let (width, height) = dec.dimensions().map_err(bad)?;
+    check_image_size(path, width, height)?;
     match dec.colortype().map_err(bad)? {
         ColorType::Gray(_) => {}
         other => {
@@ -334,8 +402,7 @@ pub fn decode_depth_tiff(bytes: &[u8], path: &Path) -> Result<DepthImage, DataEr
 /// Decodes a 16-bit grey PNG in millimetres (0 = no reading) to metres. An 8-bit or colour
 /// PNG is refused: its values have no depth unit. `path` only names the source in errors.
 pub fn decode_depth_png_mm(bytes: &[u8], path: &Path) -> Result<DepthImage, DataError> {
-    let img = image::load_from_memory_with_format(bytes, ImageFormat::Png)
-        .map_err(|e| DataError::file(path, format!("cannot decode PNG: {e}")))?;
+    let img = decode_image(bytes, path, Some(ImageFormat::Png))?;
     match img {
         image::DynamicImage::ImageLuma16(buf) => {
             let (w, h) = buf.dimensions();
@@ -481,6 +548,38 @@ mod tests {
         let e = load_depth(&p).unwrap_err();
         assert!(e.message.contains("16-bit grey"), "{e}");
         assert_eq!(e.path, p);
+    }
+
+    /// A JPEG header claiming 7680 x 10240 pixels with hardly any data (found by the
+    /// `colour_image` fuzz target: it took over 10 s to decode) is refused from its
+    /// header, at once.
+    #[test]
+    fn a_huge_image_claimed_by_a_small_file_is_refused_from_its_header() {
+        let mut jpeg = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new(&mut jpeg)
+            .encode(&[0u8; 8 * 8 * 3], 8, 8, image::ExtendedColorType::Rgb8)
+            .unwrap();
+        // Patch the frame header (SOF0: FF C0, length, precision, height, width).
+        let sof = jpeg.windows(2).position(|w| w == [0xFF, 0xC0]).unwrap();
+        jpeg[sof + 5..sof + 9].copy_from_slice(&[0x28, 0x00, 0x1E, 0x00]);
+        let t = std::time::Instant::now();
+        let e = decode_rgb(&jpeg, Path::new("bomb.jpg")).unwrap_err();
+        assert!(e.to_string().contains("7680x10240"), "{e}");
+        assert!(t.elapsed().as_secs_f64() < 1.0);
+    }
+
+    #[test]
+    fn the_network_policy_refuses_grey_and_drops_alpha() {
+        let dir = tempfile::tempdir().unwrap();
+        let grey = dir.path().join("grey.png");
+        image::GrayImage::new(4, 3).save(&grey).unwrap();
+        assert_eq!(load_rgb(&grey).unwrap().dimensions(), (4, 3));
+        let e = load_network_rgb(&grey).unwrap_err();
+        assert_eq!(e.path, grey);
+        assert!(e.to_string().contains("takes a colour (RGB) image"), "{e}");
+        let rgba = dir.path().join("rgba.png");
+        image::RgbaImage::new(4, 3).save(&rgba).unwrap();
+        assert_eq!(load_network_rgb(&rgba).unwrap().dimensions(), (4, 3));
     }
 
     #[test]

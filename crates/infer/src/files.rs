@@ -120,8 +120,7 @@ pub fn find_image(dir: &Path, id: &str) -> Result<PathBuf, InferError> {
 /// with a note; a grey image is refused (the network was trained on colour); a missing
 /// or corrupt file is an error naming it.
 pub fn load_colour(path: &Path) -> Result<(RgbImage, Option<String>), InferError> {
-    let img = image::open(path)
-        .map_err(|e| InferError::file(path, format!("cannot read the image: {e}")))?;
+    let img = mtgrasp_data::image_io::load_image(path)?;
     let note = img
         .color()
         .has_alpha()

@@ -87,12 +87,7 @@ pub struct PredictSummary {
 /// Checks that `--out` can hold the outputs without writing over an input: it must be a
 /// folder (or not exist yet), and neither the image folder nor the depth folder.
 fn check_out(req: &PredictRequest) -> Result<(), InferError> {
-    if req.out.exists() && !req.out.is_dir() {
-        return Err(InferError::file(
-            &req.out,
-            "--out must be a folder (this is a file)",
-        ));
-    }
+    mtgrasp_data::atomic::check_output_folder(&req.out, "--out")?;
     let same = |a: &Path| {
         let (Ok(a), Ok(b)) = (a.canonicalize(), req.out.canonicalize()) else {
             return false;
@@ -194,6 +189,9 @@ pub fn predict_images(
     check_out(req)?;
     let device: Device = mtgrasp_model::device_from_name(&req.device)?;
     let (predictor, weights) = Predictor::load(&req.weights, device, req.postprocess.clone())?;
+    if let Some(t) = &req.target {
+        t.check_known(&predictor.config().classes)?;
+    }
     // An older predictions file must not stay beside new pictures if this run stops.
     let predictions = req.out.join("predictions.jsonl");
     if predictions.is_file() {

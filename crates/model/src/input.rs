@@ -239,14 +239,7 @@ impl InputTransform {
 /// images are converted to 8 bits) and refuses grey or grey-alpha images with a clear
 /// error: the network takes colour.
 pub fn colour_image(img: &DynamicImage) -> Result<RgbImage, ModelError> {
-    let ch = img.color().channel_count();
-    if ch < 3 {
-        return Err(ModelError::Input(format!(
-            "image has {ch} channel(s) ({:?}); the network takes a colour (RGB) image",
-            img.color()
-        )));
-    }
-    Ok(img.to_rgb8())
+    mtgrasp_data::image_io::colour_for_network(img).map_err(ModelError::Input)
 }
 
 /// The normalised input of one image, channel-major `[channels, size, size]` (see the

@@ -103,7 +103,7 @@ pub use layout::AnchorLayout;
 pub use loss::{ClassLoss, LossConfig, LossNormalization, LossTerms, LossValues, loss};
 pub use net::{HeadOutputs, MultiTaskNet, Neck};
 pub use targets::{Assignment, HeadKind, Targets, build_targets, ideal_outputs};
-pub use weights::{WeightsInfo, read_weights_info};
+pub use weights::{WeightsInfo, parse_weights_info, read_weights_info};
 
 /// burn's device, tensor and module types, re-exported so that users of this crate need no
 /// direct burn dependency for the basics (`Module` brings `valid()`, `num_params()`, ...).

@@ -129,7 +129,14 @@ fn parse_info(
 /// Reads a weights file's configuration, metadata and tensor list.
 pub fn read_weights_info(path: &Path) -> Result<WeightsInfo, ModelError> {
     let bytes = read_file(path)?;
-    Ok(parse_info(path, &bytes)?.0)
+    parse_weights_info(&bytes, path)
+}
+
+/// Parses the header of a weights file already in memory: the safetensors header, the
+/// metadata, the model configuration (validated, within [`crate::config::limits`]) and
+/// the tensor list. `path` names the source in errors.
+pub fn parse_weights_info(bytes: &[u8], path: &Path) -> Result<WeightsInfo, ModelError> {
+    Ok(parse_info(path, bytes)?.0)
 }
 
 /// The leaf fields where two configurations differ, as `field: file has X, expected Y`.

@@ -48,6 +48,14 @@ pub enum SceneError {
         /// The view's minimum score.
         min_score: f32,
     },
+    /// A pick target given by class is not a class that can be detected.
+    #[error("unknown target class \"{class}\"; {known}")]
+    UnknownTargetClass {
+        /// The requested class.
+        class: String,
+        /// The classes that can be detected, in words.
+        known: String,
+    },
     /// A pick target given by index is not among the detected objects.
     #[error("target object {index} does not exist (the scene has {objects} objects)")]
     TargetOutOfRange {

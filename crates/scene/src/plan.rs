@@ -48,6 +48,38 @@ impl FromStr for Target {
     }
 }
 
+impl Target {
+    /// Checks a class target against the classes that can be detected (`known`, compared
+    /// lower-cased and trimmed, as [`Scene::objects_of_class`] does): one of them passes,
+    /// anything else is [`SceneError::UnknownTargetClass`] listing them. An index target
+    /// passes here; it is checked against each image's objects when planning
+    /// ([`SceneError::TargetOutOfRange`]). Every command that takes `--target` checks it
+    /// this way before any work.
+    pub fn check_known(&self, known: &[impl AsRef<str>]) -> Result<(), SceneError> {
+        let Self::Class(c) = self else {
+            return Ok(());
+        };
+        let key = c.trim().to_lowercase();
+        if known
+            .iter()
+            .any(|k| k.as_ref().trim().to_lowercase() == key)
+        {
+            return Ok(());
+        }
+        let known = if known.is_empty() {
+            "the network detects no object classes (grasp detection only): give an object index"
+                .to_string()
+        } else {
+            let names: Vec<&str> = known.iter().map(|k| k.as_ref()).collect();
+            format!("known classes: {}", names.join(", "))
+        };
+        Err(SceneError::UnknownTargetClass {
+            class: c.trim().to_string(),
+            known,
+        })
+    }
+}
+
 impl fmt::Display for Target {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
@@ -331,6 +363,24 @@ mod tests {
     use crate::graph::Relation;
     use crate::scene::{SceneGrasp, SceneObject};
     use mtgrasp_geometry::GraspRect;
+
+    #[test]
+    fn target_check_known_accepts_known_classes_and_indices_only() {
+        let known = ["mug", "Box"];
+        assert!(Target::Class(" MUG ".into()).check_known(&known).is_ok());
+        assert!(Target::Class("box".into()).check_known(&known).is_ok());
+        assert!(Target::Index(99).check_known(&known).is_ok());
+        let e = Target::Class("mugg".into())
+            .check_known(&known)
+            .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "unknown target class \"mugg\"; known classes: mug, Box"
+        );
+        let none: [&str; 0] = [];
+        let e = Target::Class("mug".into()).check_known(&none).unwrap_err();
+        assert!(e.to_string().contains("give an object index"), "{e}");
+    }
 
     fn object(class: &str, b: [f64; 4], score: f32) -> SceneObject {
         SceneObject {

@@ -148,6 +148,28 @@ pub struct DetectedObject {
     pub fits_gripper: Option<bool>,
 }
 
+/// Most grasp rectangles one `POST /v1/pose` request may carry.
+pub const MAX_POSE_GRASPS: usize = 1000;
+
+/// One rectangle's answer of `POST /v1/pose`, in the order asked.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct PoseAnswer {
+    /// The metric pose (camera frame, and robot frame given `camera_to_robot`).
+    pub pose: Option<GraspPose>,
+    /// Why there is no pose (no valid depth under the rectangle, ...).
+    pub pose_error: Option<String>,
+    /// Whether the opening fits `gripper_width_mm`, when given.
+    pub fits_gripper: Option<bool>,
+}
+
+/// The answer of `POST /v1/pose`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct PoseResponse {
+    /// One answer per rectangle, in the order asked.
+    pub poses: Vec<PoseAnswer>,
+    /// Notes (unused fields, ...).
+    pub notes: Vec<String>,
+}
 /// The answer of `POST /v1/detect`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DetectResponse {
@@ -339,12 +361,29 @@ impl RawFields {
 
     /// Checks every field and builds the request.
     pub fn parse(&self) -> Result<Parsed, ApiError> {
-        let image = self
-            .bytes("image")?
-            .ok_or_else(|| ApiError::field("image", "missing: the colour image is required"))?;
-        if image.is_empty() {
-            return Err(ApiError::field("image", "empty"));
-        }
+        self.parse_fields(true)
+    }
+
+    /// [`RawFields::parse`]; with `need_image` false (`POST /v1/pose`) there must be no
+    /// `image` field, and the request's image is empty.
+    pub fn parse_fields(&self, need_image: bool) -> Result<Parsed, ApiError> {
+        let image = if need_image {
+            let image = self
+                .bytes("image")?
+                .ok_or_else(|| ApiError::field("image", "missing: the colour image is required"))?;
+            if image.is_empty() {
+                return Err(ApiError::field("image", "empty"));
+            }
+            image
+        } else {
+            if self.get("image").is_some() {
+                return Err(ApiError::field(
+                    "image",
+                    "not used here: poses need only the depth image (POST /v1/detect takes the colour image)",
+                ));
+            }
+            Vec::new()
+        };
         let depth = self.bytes("depth")?;
         if depth.as_ref().is_some_and(Vec::is_empty) {
             return Err(ApiError::field("depth", "empty"));

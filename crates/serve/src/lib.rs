@@ -35,7 +35,9 @@ pub mod openapi;
 mod server;
 mod worker;
 
-pub use api::{DetectRequest, DetectResponse, DetectedObject, ModelInfo, TimingsMs};
+pub use api::{
+    DetectRequest, DetectResponse, DetectedObject, ModelInfo, PoseAnswer, PoseResponse, TimingsMs,
+};
 pub use client::{Client, ClientError, HttpResponse};
 pub use error::{ApiError, ServeError};
-pub use server::{Limits, RunningServer, ServeConfig, start};
+pub use server::{Limits, RunningServer, ServeConfig, check_json_request, start};

@@ -40,6 +40,7 @@ pub(crate) fn route(path: &str) -> &'static str {
         "/openapi.json" => "/openapi.json",
         "/v1/model" => "/v1/model",
         "/v1/detect" => "/v1/detect",
+        "/v1/pose" => "/v1/pose",
         _ => "other",
     }
 }

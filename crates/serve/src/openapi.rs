@@ -5,13 +5,14 @@
 use serde_json::{Value, json};
 
 /// The routes the server answers, as `(method, path)`: the paths of [`document`].
-pub const ROUTES: [(&str, &str); 6] = [
+pub const ROUTES: [(&str, &str); 7] = [
     ("get", "/"),
     ("get", "/healthz"),
     ("get", "/metrics"),
     ("get", "/openapi.json"),
     ("get", "/v1/model"),
     ("post", "/v1/detect"),
+    ("post", "/v1/pose"),
 ];
 
 fn r(name: &str) -> Value {
@@ -42,12 +43,12 @@ fn object(props: Value, required: &[&str]) -> Value {
 /// parts in multipart).
 fn request_schema(binary: bool) -> Value {
     let file = if binary {
-        json!({"type": "string", "format": "binary"})
+        json!({"type": "string", "format": "binary", "minLength": 1})
     } else {
-        json!({"type": "string", "format": "byte", "description": "the file's bytes in base64 (a data: URL prefix is allowed)"})
+        json!({"type": "string", "format": "byte", "minLength": 1, "description": "the file's bytes in base64 (a data: URL prefix is allowed)"})
     };
     let matrix = if binary {
-        json!({"type": "string", "description": "JSON text of a 4x4 array or 16 numbers"})
+        json!({"type": "string", "minLength": 1, "description": "JSON text of a 4x4 array or 16 numbers"})
     } else {
         json!({"oneOf": [
             {"type": "array", "items": {"type": "array", "items": num(), "minItems": 4, "maxItems": 4}, "minItems": 4, "maxItems": 4},
@@ -55,26 +56,29 @@ fn request_schema(binary: bool) -> Value {
         ]})
     };
     let last_seen = if binary {
-        json!({"type": "string", "description": "JSON text [xmin, ymin, xmax, ymax]"})
+        json!({"type": "string", "minLength": 1, "description": "JSON text [xmin, ymin, xmax, ymax]"})
     } else {
         json!({"type": "array", "items": num(), "minItems": 4, "maxItems": 4})
     };
+    // A JSON field may be null (taken as absent); a multipart part is text or a file,
+    // never null: leave it out instead.
+    let opt = |v: Value| if binary { v } else { nullable(v) };
     let mut props = json!({
         "image": file.clone(),
-        "depth": nullable(file),
-        "depth_scale": nullable(json!({"type": "number", "minimum": 0, "exclusiveMinimum": true,
+        "depth": opt(file),
+        "depth_scale": opt(json!({"type": "number", "minimum": 0, "exclusiveMinimum": true,
             "description": "metres per depth unit; default 0.001 for 16-bit values, 1 for float TIFF"})),
-        "fx": nullable(json!({"type": "number", "minimum": 0, "exclusiveMinimum": true})),
-        "fy": nullable(json!({"type": "number", "minimum": 0, "exclusiveMinimum": true})),
-        "cx": nullable(num()),
-        "cy": nullable(num()),
-        "camera_to_robot": nullable(matrix),
-        "target": nullable(json!({"oneOf": [{"type": "string", "minLength": 1}, {"type": "integer", "minimum": 0}]})),
-        "last_seen": nullable(last_seen),
-        "min_score": nullable(json!({"type": "number", "minimum": 0, "maximum": 1})),
-        "depth_offset_m": nullable(json!({"type": "number", "minimum": -10, "maximum": 10})),
-        "gripper_width_mm": nullable(json!({"type": "number", "minimum": 0, "exclusiveMinimum": true})),
-        "image_id": nullable(json!({"type": "string", "maxLength": 256})),
+        "fx": opt(json!({"type": "number", "minimum": 0, "exclusiveMinimum": true})),
+        "fy": opt(json!({"type": "number", "minimum": 0, "exclusiveMinimum": true})),
+        "cx": opt(num()),
+        "cy": opt(num()),
+        "camera_to_robot": opt(matrix),
+        "target": opt(json!({"oneOf": [{"type": "string", "minLength": 1}, {"type": "integer", "minimum": 0}]})),
+        "last_seen": opt(last_seen),
+        "min_score": opt(json!({"type": "number", "minimum": 0, "maximum": 1})),
+        "depth_offset_m": opt(json!({"type": "number", "minimum": -10, "maximum": 10})),
+        "gripper_width_mm": opt(json!({"type": "number", "minimum": 0, "exclusiveMinimum": true})),
+        "image_id": opt(json!({"type": "string", "maxLength": 256})),
     });
     if !binary {
         props["intrinsics"] = nullable(object(
@@ -83,6 +87,46 @@ fn request_schema(binary: bool) -> Value {
         ));
     }
     json!({"type": "object", "properties": props, "required": ["image"], "additionalProperties": false})
+}
+
+/// The body of `POST /v1/pose`: the depth image, intrinsics (four numbers or the
+/// `intrinsics` object, not both), optional transform, and the rectangles.
+fn pose_request_schema(corners: &Value) -> Value {
+    let detect = request_schema(false);
+    let mut props = serde_json::Map::new();
+    for k in [
+        "depth",
+        "depth_scale",
+        "fx",
+        "fy",
+        "cx",
+        "cy",
+        "intrinsics",
+        "camera_to_robot",
+        "depth_offset_m",
+        "gripper_width_mm",
+    ] {
+        let mut v = detect["properties"][k].clone();
+        // Required here, so never null.
+        if k == "depth"
+            && let Some(o) = v.as_object_mut()
+        {
+            o.remove("nullable");
+        }
+        props.insert(k.into(), v);
+    }
+    props.insert(
+        "grasps".into(),
+        json!({"type": "array", "items": corners, "maxItems": crate::api::MAX_POSE_GRASPS}),
+    );
+    let four = json!({"required": ["fx", "fy", "cx", "cy"], "properties": {
+        "fx": {"type": "number"}, "fy": {"type": "number"}, "cx": {"type": "number"}, "cy": {"type": "number"},
+        "intrinsics": {"not": {}}}});
+    let nested = json!({"required": ["intrinsics"], "properties": {
+        "intrinsics": {"type": "object"},
+        "fx": {"not": {}}, "fy": {"not": {}}, "cx": {"not": {}}, "cy": {"not": {}}}});
+    json!({"type": "object", "properties": props, "required": ["depth", "grasps"],
+        "additionalProperties": false, "oneOf": [four, nested]})
 }
 
 /// The document.
@@ -132,7 +176,7 @@ pub fn document() -> Value {
             "object": index.clone(),
             "class": {"type": "string"},
             "score": num(),
-            "grasp": nullable(corners),
+            "grasp": nullable(corners.clone()),
             "grasp_score": nullable(num()),
             "reason": {"type": "string", "enum": ["above_target", "target", "above_candidate", "covers_last_seen", "top_most"]}
         }), &["object", "class", "score", "grasp", "grasp_score", "reason"]),
@@ -164,6 +208,15 @@ pub fn document() -> Value {
             "notes": {"type": "array", "items": {"type": "string"}}
         }), &["image", "width", "height", "min_score", "objects", "relations", "grasps", "plan", "batch_size", "timings_ms", "notes"]),
         "DetectJson": request_schema(false),
+        "PoseJson": pose_request_schema(&corners),
+        "PoseResponse": object(json!({
+            "poses": {"type": "array", "items": object(json!({
+                "pose": nullable(r("GraspPose")),
+                "pose_error": nullable(json!({"type": "string"})),
+                "fits_gripper": nullable(json!({"type": "boolean"}))
+            }), &["pose", "pose_error", "fits_gripper"])},
+            "notes": {"type": "array", "items": {"type": "string"}}
+        }), &["poses", "notes"]),
         "DetectForm": request_schema(true),
         "ModelInfo": object(json!({
             "weights": {"type": "string"},
@@ -199,6 +252,19 @@ pub fn document() -> Value {
                 "responses": {"200": {"description": "OpenAPI 3.0", "content": {"application/json": {"schema": {"type": "object"}}}}}}},
             "/v1/model": {"get": {"operationId": "model", "summary": "The network served: configuration, classes, input size, backend, limits",
                 "responses": {"200": {"description": "the model", "content": {"application/json": {"schema": r("ModelInfo")}}}}}},
+            "/v1/pose": {"post": {
+                "operationId": "pose",
+                "summary": "Metric gripper poses for grasp rectangles the client has (its own detector, a simulator's ground truth): same depth, intrinsics, frames as /v1/detect; no network runs",
+                "requestBody": {"required": true, "content": {
+                    "application/json": {"schema": r("PoseJson")}
+                }},
+                "responses": {
+                    "200": {"description": "one answer per rectangle, in order", "content": {"application/json": {"schema": r("PoseResponse")}}},
+                    "400": error_response("a field is wrong: `field` names it"),
+                    "413": error_response("the body or the depth image is too large"),
+                    "415": error_response("the body is not JSON")
+                }
+            }},
             "/v1/detect": {"post": {
                 "operationId": "detect",
                 "summary": "Detect objects, relations and grasps in one frame; plan the picks for a target; metric poses given depth and intrinsics",

@@ -1,7 +1,10 @@
 //! The HTTP server: configuration and limits, the routes, the detection handler, start and
 //! graceful shutdown.
 
-use crate::api::{DetectResponse, DetectedObject, ModelInfo, Parsed, Raw, RawFields, TimingsMs};
+use crate::api::{
+    DetectResponse, DetectedObject, MAX_POSE_GRASPS, ModelInfo, Parsed, PoseAnswer, PoseResponse,
+    Raw, RawFields, TimingsMs,
+};
 use crate::metrics::{self, Metrics};
 use crate::worker::{self, Job};
 use crate::{ApiError, ServeError, decode};
@@ -298,6 +301,7 @@ fn router(state: Arc<AppState>) -> Router {
         .route("/openapi.json", get(openapi))
         .route("/v1/model", get(model))
         .route("/v1/detect", post(detect))
+        .route("/v1/pose", post(pose))
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(state.limits.max_body_bytes))
@@ -429,6 +433,138 @@ async fn detect(State(st): State<Arc<AppState>>, req: Request) -> Result<Respons
     }
 }
 
+/// `POST /v1/pose`: metric gripper poses for grasp rectangles the client already has
+/// (from its own detector, or a simulator's ground truth), with the same depth image,
+/// intrinsics, transform and conventions as `/v1/detect`. JSON only; no network runs.
+async fn pose(State(st): State<Arc<AppState>>, req: Request) -> Result<Response, ApiError> {
+    let limit = st.limits.max_body_bytes;
+    let ctype = req
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    if !ctype.starts_with("application/json") {
+        return Err(ApiError::new(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            Some("body"),
+            "Content-Type must be application/json",
+        ));
+    }
+    let bytes = axum::body::to_bytes(req.into_body(), limit)
+        .await
+        .map_err(|e| {
+            if e.to_string().contains("length limit") {
+                too_large(limit)
+            } else {
+                ApiError::field("body", format!("cannot read the request body: {e}"))
+            }
+        })?;
+    let limits = st.limits.clone();
+    tokio::task::spawn_blocking(move || poses_for(&bytes, &limits))
+        .await
+        .map_err(|_| internal("pose computation failed"))?
+        .map(|a| axum::Json(a).into_response())
+}
+
+/// Checks a `/v1/pose` body and computes its poses.
+fn poses_for(body: &[u8], limits: &Limits) -> Result<PoseResponse, ApiError> {
+    let v: serde_json::Value = serde_json::from_slice(body)
+        .map_err(|e| ApiError::field("body", format!("not valid JSON: {e}")))?;
+    let serde_json::Value::Object(mut map) = v else {
+        return Err(ApiError::field("body", "the JSON body must be an object"));
+    };
+    let grasps = map
+        .remove("grasps")
+        .ok_or_else(|| ApiError::field("grasps", "missing: a list of rectangles [[x, y] x 4]"))?;
+    let serde_json::Value::Array(grasps) = grasps else {
+        return Err(ApiError::field(
+            "grasps",
+            "must be a list of rectangles [[x, y] x 4]",
+        ));
+    };
+    if grasps.len() > MAX_POSE_GRASPS {
+        return Err(ApiError::field(
+            "grasps",
+            format!(
+                "at most {MAX_POSE_GRASPS} rectangles a request, got {}",
+                grasps.len()
+            ),
+        ));
+    }
+    let rects = grasps
+        .iter()
+        .enumerate()
+        .map(|(i, g)| {
+            let bad = || {
+                ApiError::field(
+                    "grasps",
+                    format!("rectangle {i} must be [[x, y] x 4] of finite numbers"),
+                )
+            };
+            let corners: [[f64; 2]; 4] = serde_json::from_value(g.clone()).map_err(|_| bad())?;
+            if corners.iter().flatten().any(|x| !x.is_finite()) {
+                return Err(bad());
+            }
+            let pts = corners.map(|[x, y]| mtgrasp_geometry::Point::new(x, y));
+            mtgrasp_geometry::GraspRect::from_corners(&pts)
+                .map_err(|e| ApiError::field("grasps", format!("rectangle {i}: {e}")))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    for unused in ["target", "last_seen", "min_score", "image_id"] {
+        if map.contains_key(unused) {
+            return Err(ApiError::field(
+                unused,
+                "not used here: POST /v1/pose plans nothing (POST /v1/detect takes it)",
+            ));
+        }
+    }
+    let rest =
+        serde_json::to_vec(&serde_json::Value::Object(map)).map_err(|e| internal(e.to_string()))?;
+    let p = RawFields::from_json(&rest)?.parse_fields(false)?;
+    let depth_bytes = p
+        .depth
+        .as_ref()
+        .ok_or_else(|| ApiError::field("depth", "missing: poses need the depth image"))?;
+    let k = p.intrinsics.as_ref().ok_or_else(|| {
+        ApiError::field("fx", "missing: poses need the intrinsics fx, fy, cx, cy")
+    })?;
+    let d = decode::depth(
+        depth_bytes,
+        p.depth_scale,
+        limits.max_image_side,
+        limits.max_pixels,
+    )?;
+    let dv = DepthView {
+        width: d.width as usize,
+        height: d.height as usize,
+        data: &d.data,
+    };
+    let cfg = GraspDepthConfig {
+        depth_offset_m: p.depth_offset_m,
+        ..GraspDepthConfig::default()
+    };
+    let notes = Vec::new();
+    let poses = rects
+        .iter()
+        .map(
+            |r| match grasp_pose(r, &dv, k, &cfg, p.camera_to_robot.as_ref()) {
+                Ok(g) => PoseAnswer {
+                    fits_gripper: p.gripper_width_mm.map(|w| g.opening_m * 1000.0 <= w),
+                    pose: Some(g),
+                    pose_error: None,
+                },
+                Err(e) => PoseAnswer {
+                    pose: None,
+                    pose_error: Some(e.to_string()),
+                    fits_gripper: None,
+                },
+            },
+        )
+        .collect();
+    Ok(PoseResponse { poses, notes })
+}
+
 async fn read_fields(
     headers: &HeaderMap,
     parts: axum::http::request::Parts,
@@ -496,8 +632,14 @@ struct Prepared {
     preprocess: Duration,
 }
 
-fn prepare(p: &Parsed, cfg: &ModelConfig, limits: &Limits) -> Result<Prepared, ApiError> {
-    let t = Instant::now();
+/// A request's images, decoded within the limits: colour, depth in metres, and notes.
+struct DecodedFrame {
+    rgb: mtgrasp_data::image_io::RgbImage,
+    depth: Option<DepthImage>,
+    notes: Vec<String>,
+}
+
+fn decode_frame(p: &Parsed, limits: &Limits) -> Result<DecodedFrame, ApiError> {
     let (rgb, note) = decode::colour(&p.image, limits.max_image_side, limits.max_pixels)?;
     let mut notes: Vec<String> = note.into_iter().collect();
     let (width, height) = rgb.dimensions();
@@ -520,6 +662,23 @@ fn prepare(p: &Parsed, cfg: &ModelConfig, limits: &Limits) -> Result<Prepared, A
     if p.depth.is_none() && p.depth_scale.is_some() {
         notes.push("depth_scale ignored: no depth image".into());
     }
+    Ok(DecodedFrame { rgb, depth, notes })
+}
+
+/// Checks a JSON `POST /v1/detect` body as the server does before the network runs: the
+/// fields and their values, then the images (sizes read from the headers and checked
+/// against `limits`, then decoded). Returns the colour image's width and height. Used by
+/// the fuzz target of request bodies, and by a client that wants to check a request
+/// without a server.
+pub fn check_json_request(body: &[u8], limits: &Limits) -> Result<(u32, u32), ApiError> {
+    let parsed = RawFields::from_json(body)?.parse()?;
+    Ok(decode_frame(&parsed, limits)?.rgb.dimensions())
+}
+
+fn prepare(p: &Parsed, cfg: &ModelConfig, limits: &Limits) -> Result<Prepared, ApiError> {
+    let t = Instant::now();
+    let DecodedFrame { rgb, depth, notes } = decode_frame(p, limits)?;
+    let (width, height) = rgb.dimensions();
     let mode = cfg.input.mode;
     let net_depth = match (&depth, mode.needs_depth()) {
         (None, true) => {

@@ -60,6 +60,13 @@ impl SynthOptions {
         if !(0.0..=1.0).contains(&self.test_fraction) {
             return Err(SimError::invalid("test fraction must be within 0..1"));
         }
+        if self.format == DatasetFormat::Vmrd && self.splits_both_ways() && self.piles < 2 {
+            return Err(SimError::invalid(format!(
+                "one pile cannot fill both a trainval and a test set (test fraction {}): \
+                 make at least 2 piles, or use a test fraction of 0 (all trainval) or 1 (all test)",
+                self.test_fraction
+            )));
+        }
         if self.format == DatasetFormat::Cornell && self.pile.kind != PileKind::Single {
             return Err(SimError::invalid(format!(
                 "the Cornell layout holds single-object piles (no object ids on grasps); \
@@ -68,6 +75,32 @@ impl SynthOptions {
             )));
         }
         Ok(())
+    }
+}
+
+impl SynthOptions {
+    /// Whether the test fraction asks for both a trainval and a test set (0 < f < 1).
+    fn splits_both_ways(&self) -> bool {
+        self.test_fraction > 0.0 && self.test_fraction < 1.0
+    }
+}
+
+/// Makes sure a split asked to have both sets has both: the per-pile hash ([`is_test`])
+/// may put no pile, or every pile, in `test` when there are few piles. Then the last
+/// pile goes to `test`, or the first stays in `trainval`. So the split never leaves a
+/// set empty, by construction (with at least 2 piles, which [`SynthOptions::validate`]
+/// requires); a split the hash already fills both ways is left as it is. `reports` are
+/// in pile order.
+fn fill_both_sets(opts: &SynthOptions, reports: &mut [PileReport]) {
+    if opts.format != DatasetFormat::Vmrd || !opts.splits_both_ways() || reports.len() < 2 {
+        return;
+    }
+    if !reports.iter().any(|r| r.test) {
+        if let Some(r) = reports.last_mut() {
+            r.test = true;
+        }
+    } else if reports.iter().all(|r| r.test) {
+        reports[0].test = false;
     }
 }
 
@@ -514,6 +547,7 @@ pub fn synthesize(
     progress: &(dyn Fn(&PileReport) + Sync),
 ) -> Result<Summary, SimError> {
     opts.validate()?;
+    mtgrasp_data::atomic::check_output_folder(root, "the output folder (--out)")?;
     if opts.resume {
         check_resume_settings(opts, root)?;
     }
@@ -531,7 +565,7 @@ pub fn synthesize(
     let pool = builder
         .build()
         .map_err(|e| SimError::invalid(format!("cannot start worker threads: {e}")))?;
-    let reports: Vec<PileReport> = pool.install(|| {
+    let mut reports: Vec<PileReport> = pool.install(|| {
         (0..opts.piles)
             .into_par_iter()
             .map(|index| {
@@ -551,6 +585,7 @@ pub fn synthesize(
             })
             .collect::<Result<Vec<_>, SimError>>()
     })?;
+    fill_both_sets(opts, &mut reports);
     let mut summary = Summary::default();
     for r in &reports {
         summary.add(r);
@@ -760,13 +795,13 @@ mod tests {
         assert!(err.contains("other pile settings"), "{err}");
         // Fewer piles, or another split, would orphan piles or re-split the set.
         let fewer = SynthOptions {
-            piles: 1,
+            piles: 2,
             ..more.clone()
         };
         let err = synthesize(&fewer, dir.path(), Some(1), &|_| {})
             .unwrap_err()
             .to_string();
-        assert!(err.contains("3 scenes (now 1"), "{err}");
+        assert!(err.contains("3 scenes (now 2"), "{err}");
         let resplit = SynthOptions {
             test_fraction: 0.5,
             ..more.clone()
@@ -779,6 +814,31 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("threads must be 1 to 256"), "{err}");
+    }
+
+    #[test]
+    fn a_split_asked_for_both_sets_never_leaves_one_empty() {
+        for (fraction, want_test) in [(0.001, 1), (0.999, 1)] {
+            let dir = tempfile::tempdir().unwrap();
+            let opts = SynthOptions {
+                test_fraction: fraction,
+                ..options(DatasetFormat::Vmrd, PileKind::Cluttered, 2)
+            };
+            let summary = synthesize(&opts, dir.path(), Some(1), &|_| {}).unwrap();
+            assert_eq!(summary.test, want_test, "fraction {fraction}");
+            for set in ["trainval", "test"] {
+                let ids = mtgrasp_data::vmrd::read_image_set(dir.path(), set).unwrap();
+                assert_eq!(ids.len(), 1, "{set} at fraction {fraction}: {ids:?}");
+            }
+        }
+        let one = options(DatasetFormat::Vmrd, PileKind::Cluttered, 1);
+        let err = one.validate().unwrap_err().to_string();
+        assert!(err.contains("one pile cannot fill both"), "{err}");
+        let all_test = SynthOptions {
+            test_fraction: 1.0,
+            ..one.clone()
+        };
+        assert!(all_test.validate().is_ok());
     }
 
     #[test]

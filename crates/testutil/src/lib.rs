@@ -72,6 +72,36 @@ pub fn real_data(name: &str) -> Option<PathBuf> {
     }
 }
 
+/// An external program a test drives (headless Chromium, schemathesis): the path in the
+/// variable `var` if set, else the first of `names` found on `PATH`. Missing, it is
+/// `None` (the test is skipped with a line on stderr), or a panic naming how to install
+/// it when tests are required to run in full ([`data_required`]: `.ci/run` installs
+/// these tools and sets `CI`).
+pub fn external_tool(var: &str, names: &[&str], install: &str) -> Option<PathBuf> {
+    let found = match std::env::var_os(var).filter(|v| !v.is_empty()) {
+        Some(p) => Some(PathBuf::from(p)).filter(|p| p.is_file()),
+        None => std::env::var_os("PATH").and_then(|path| {
+            std::env::split_paths(&path)
+                .flat_map(|dir| names.iter().map(move |n| dir.join(n)))
+                .find(|p| p.is_file())
+        }),
+    };
+    if found.is_some() {
+        return found;
+    }
+    let why = format!(
+        "{} not found (set {var} or put it on PATH; {install})",
+        names.join(" / ")
+    );
+    if data_required() {
+        panic!("this test needs an external program: {why} (CI or MTGRASP_REQUIRE_DATA is set)");
+    }
+    let thread = std::thread::current();
+    let test = thread.name().unwrap_or("a test");
+    let _ = writeln!(std::io::stderr().lock(), "skipped {test}: {why}");
+    None
+}
+
 /// The fixture folder (or file) `name` of the workspace: `crates/testutil/fixtures/name`
 /// (`cornell`, `vmrd`, `vmrd-broken`; see `fixtures/README.md`).
 pub fn fixture(name: &str) -> PathBuf {

@@ -131,6 +131,26 @@ fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, TrainError>
         .map_err(|e| TrainError::file(path, format!("not a valid file: {e}")))
 }
 
+/// burn writes the optimiser record's tensors in the order of a hash map, which changes
+/// from run to run; the same record with its tensors sorted by name (scalars and metadata
+/// are sorted maps already) gives the same bytes for the same state. The format is
+/// burn's own burnpack, read back by [`load_checkpoint`] unchanged.
+fn canonical_optimizer_bytes(bytes: burn::tensor::Bytes) -> Result<Vec<u8>, String> {
+    let reader = burn_pack::Reader::from_bytes(bytes).map_err(|e| format!("{e:?}"))?;
+    let scalars = reader.scalars().clone();
+    let metadata = reader.metadata().clone();
+    let mut tensors = reader.into_tensors().map_err(|e| format!("{e:?}"))?;
+    tensors.sort_by(|a, b| a.name.cmp(&b.name));
+    let mut writer = burn_pack::Writer::new(tensors);
+    for (k, v) in &scalars {
+        writer = writer.with_scalar(k, *v);
+    }
+    for (k, v) in &metadata {
+        writer = writer.with_metadata(k, v);
+    }
+    Ok(writer.into_bytes().map_err(|e| format!("{e:?}"))?.to_vec())
+}
+
 /// Writes a checkpoint into `dir` (replacing it as a unit). `optimizer`: also save the
 /// optimiser state (the `last` checkpoint).
 pub fn save_checkpoint(
@@ -143,11 +163,14 @@ pub fn save_checkpoint(
     let step = state.step.to_string();
     let model_bytes = net.to_safetensors_bytes(&[("epoch", &epoch), ("step", &step)])?;
     let optim_bytes = match optimizer {
-        Some(o) => Some(
-            o.to_record()
+        Some(o) => {
+            let bad = |e: String| TrainError::file(&dir.join(OPTIMIZER_FILE), e);
+            let bytes = o
+                .to_record()
                 .into_bytes()
-                .map_err(|e| TrainError::file(&dir.join(OPTIMIZER_FILE), format!("{e:?}")))?,
-        ),
+                .map_err(|e| bad(format!("{e:?}")))?;
+            Some(canonical_optimizer_bytes(bytes).map_err(bad)?)
+        }
         None => None,
     };
     let ids = to_json(&ParamIds::of(net), &dir.join(PARAM_IDS_FILE))?;

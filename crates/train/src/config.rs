@@ -462,13 +462,69 @@ pub fn resolve_model(table: &toml::Table) -> Result<ModelConfig, String> {
     toml::from_str::<ModelConfig>(&text).map_err(|e| e.message().to_string())
 }
 
+/// The words serde and toml use for a number that does not fit, said as "too large" (or
+/// "negative") with the limit: `invalid value: integer `4294967296`, expected u32` becomes
+/// `4294967296 is too large: at most 4294967295 here`. Other messages are unchanged.
+fn explain_numbers(message: String) -> String {
+    let max_of = |ty: &str| -> Option<u128> {
+        Some(match ty {
+            "u8" => u8::MAX.into(),
+            "u16" => u16::MAX.into(),
+            "u32" => u32::MAX.into(),
+            "u64" | "usize" => u64::MAX.into(),
+            "i8" => i8::MAX as u128,
+            "i16" => i16::MAX as u128,
+            "i32" => i32::MAX as u128,
+            "i64" | "isize" => i64::MAX as u128,
+            _ => return None,
+        })
+    };
+    let mut out = Vec::new();
+    for line in message.lines() {
+        let fixed = (|| {
+            if line.trim() == "floating-point number overflowed" {
+                return Some(
+                    "the number is too large (a float holds at most about 1.8e308)".to_string(),
+                );
+            }
+            let rest = line.trim().strip_prefix("invalid ")?;
+            let rest = rest
+                .strip_prefix("value: integer `")
+                .or_else(|| rest.strip_prefix("type: integer `"))?;
+            let (number, tail) = rest.split_once('`')?;
+            if tail.starts_with(" as i128") {
+                return Some(format!(
+                    "{number} is too large: TOML integers hold at most {}",
+                    i64::MAX
+                ));
+            }
+            let ty = tail.strip_prefix(", expected ")?.trim();
+            if number.starts_with('-') {
+                return Some(format!(
+                    "{number} is negative: a whole number from 0 is expected"
+                ));
+            }
+            Some(format!(
+                "{number} is too large: at most {} here",
+                max_of(ty)?
+            ))
+        })();
+        out.push(fixed.unwrap_or_else(|| line.to_string()));
+    }
+    let mut text = out.join("\n");
+    if message.ends_with('\n') {
+        text.push('\n');
+    }
+    text
+}
+
 impl TrainConfig {
     /// Parses a configuration from TOML text; `origin` names the file in errors. Checks
     /// every value (not the data path: see [`TrainConfig::check_paths`]).
     pub fn from_toml(text: &str, origin: &Path) -> Result<Self, ConfigError> {
         let parse = |message: String| ConfigError::Parse {
             path: origin.to_path_buf(),
-            message,
+            message: explain_numbers(message),
         };
         let mut table: toml::Table = toml::from_str(text).map_err(|e| parse(e.to_string()))?;
         let model_table = match table.remove("model") {
@@ -622,6 +678,30 @@ mod tests {
     /// The error message of a config that must be refused.
     fn parse_error(text: &str) -> String {
         parse(text).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn numbers_that_do_not_fit_are_too_large_not_type_errors() {
+        let cases = [
+            (
+                "[train]\nepochs = 4294967296\n",
+                "4294967296 is too large: at most 4294967295 here",
+            ),
+            (
+                "[train]\nepochs = 99999999999999999999\n",
+                "is too large: TOML integers hold at most",
+            ),
+            ("[train]\nepochs = -3\n", "-3 is negative"),
+            ("[optim]\nlr = 1e400\n", "the number is too large"),
+        ];
+        for (extra, want) in cases {
+            let text = format!("{MINIMAL}{extra}");
+            let e = TrainConfig::from_toml(&text, Path::new("c.toml"))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(want), "{extra}: {e}");
+            assert!(!e.contains("invalid type"), "{e}");
+        }
     }
 
     #[test]

@@ -19,6 +19,13 @@ pub struct ParamIds {
     pub params: Vec<(String, u64)>,
 }
 
+/// Whether `path` is a batch norm's running statistic: a `RunningState` buffer, visited
+/// like a parameter but no optimiser target, whose id burn draws at random and no mapper
+/// can set. Its id is recorded as 0, so that identical runs write identical files.
+fn is_running_buffer(path: &str) -> bool {
+    path.ends_with(".running_mean") || path.ends_with(".running_var")
+}
+
 #[derive(Default)]
 struct Collect {
     path: Vec<String>,
@@ -33,7 +40,13 @@ impl ModuleVisitor for Collect {
         self.path.pop();
     }
     fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-        self.out.push((self.path.join("."), param.id.val()));
+        let path = self.path.join(".");
+        let id = if is_running_buffer(&path) {
+            0
+        } else {
+            param.id.val()
+        };
+        self.out.push((path, id));
     }
 }
 
@@ -80,6 +93,39 @@ impl ModuleMapper for Assign<'_> {
 }
 
 impl ParamIds {
+    /// Ids that depend only on each parameter's place in the network (a hash of its
+    /// traversal index and path), instead of burn's random ones: a fresh training run
+    /// gives its network these ([`ParamIds::apply`]), so that the optimiser state, which
+    /// is keyed by id, and `param_ids.json` come out byte-identical from identical runs.
+    pub fn stable<M: Module>(module: &M) -> Self {
+        // FNV-1a over the path, then a splitmix64 finaliser with the index mixed in: ids
+        // spread over all of u64 (no collision with burn's random ids in practice).
+        let id = |index: usize, path: &str| -> u64 {
+            let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+            for b in path.bytes() {
+                h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+            }
+            let mut z = h ^ (index as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            z ^ (z >> 31)
+        };
+        let params = Self::of(module)
+            .params
+            .into_iter()
+            .enumerate()
+            .map(|(i, (path, _))| {
+                let v = if is_running_buffer(&path) {
+                    0
+                } else {
+                    id(i, &path)
+                };
+                (path, v)
+            })
+            .collect();
+        Self { params }
+    }
+
     /// The ids of `module`'s float parameters.
     pub fn of<M: Module>(module: &M) -> Self {
         let mut c = Collect::default();
@@ -129,6 +175,20 @@ mod tests {
             a: LinearConfig::new(3, 2).init(device),
             b: vec![LinearConfig::new(2, 2).init(device)],
         }
+    }
+
+    #[test]
+    fn stable_ids_are_the_same_for_every_build_and_all_distinct() {
+        let device = Device::flex();
+        let a = ParamIds::stable(&two(&device));
+        let b = ParamIds::stable(&two(&device));
+        assert_eq!(a, b);
+        let mut ids: Vec<u64> = a.params.iter().map(|p| p.1).collect();
+        ids.sort_unstable();
+        ids.dedup();
+        assert_eq!(ids.len(), 4);
+        let net = a.apply(two(&device)).unwrap();
+        assert_eq!(ParamIds::of(&net), a);
     }
 
     #[test]

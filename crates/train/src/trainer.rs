@@ -264,6 +264,7 @@ fn progress_bar(quiet: bool, show: bool, len: usize, epoch: u32, epochs: u32) ->
 
 /// Refuses to start a new run over an existing one, or to resume nothing.
 fn check_output(out: &Path, resume: bool) -> Result<(), TrainError> {
+    mtgrasp_data::atomic::check_output_folder(out, "the output (train.out, --out)")?;
     let has_run = crate::checkpoint_dir::existing(&checkpoint_dir(out, "last")).is_some();
     if resume && !has_run {
         return Err(TrainError::file(
@@ -408,6 +409,11 @@ fn start_or_resume(
     } else {
         device.seed(derive_seed(Stream::Init, cfg.train.seed, 0, 0));
         let net = MultiTaskNet::new(&cfg.model, device)?;
+        // Ids from the parameters' places, not burn's random draw: the optimiser state is
+        // keyed by them, so identical runs write identical checkpoints.
+        let net = crate::param_ids::ParamIds::stable(&net)
+            .apply(net)
+            .map_err(TrainError::Run)?;
         Ok((net, fresh_optim, fresh_state(cfg, data)))
     }
 }
@@ -508,9 +514,16 @@ impl Run<'_> {
             ));
         }
         if resume {
+            // The run's own numbers, from its checkpoint: where it stopped and the
+            // learning rate its schedule had reached (the line above gives the base rate).
             self.say(&format!(
-                "resuming after epoch {} (+{} batches), step {}",
-                self.state.epochs_done, self.state.batches_done, self.state.step
+                "resuming the run after epoch {} of {} (+{} batches), step {}, learning rate now {:e}, {:.0} s trained so far",
+                self.state.epochs_done,
+                cfg.train.epochs,
+                self.state.batches_done,
+                self.state.step,
+                self.state.lr,
+                self.state.elapsed_seconds
             ));
         }
     }

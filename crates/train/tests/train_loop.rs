@@ -356,9 +356,9 @@ fn multi_task_network_trains_on_vmrd_format_and_is_scored_with_map_g() {
     assert!(e.contains("classes"), "{e}");
 }
 
-/// The same run twice gives a byte-identical weights file (tensors, and the metadata in a
-/// stable order). The optimiser state and parameter ids are not compared: burn draws
-/// parameter ids at random, and the optimiser state is keyed by them.
+/// The same run twice gives byte-identical checkpoints: the weights (tensors, and the
+/// metadata in a stable order), the optimiser state and the parameter ids (stable ids,
+/// tensors in name order). (The run state records wall-clock times, so it differs.)
 #[test]
 fn checkpoints_are_byte_reproducible() {
     let root = tempfile::tempdir().unwrap();
@@ -368,9 +368,15 @@ fn checkpoints_are_byte_reproducible() {
         let _g = INIT.lock().unwrap();
         run(&config(&d, out, 1), quiet()).unwrap();
     }
-    let read = |out: &Path| std::fs::read(checkpoint_dir(out, "last").join(MODEL_FILE)).unwrap();
-    assert!(
-        read(&a) == read(&b),
-        "{MODEL_FILE} differs between two identical runs"
-    );
+    for file in [MODEL_FILE, "optimizer.bpk", "param_ids.json"] {
+        let read = |out: &Path| std::fs::read(checkpoint_dir(out, "last").join(file)).unwrap();
+        let (x, y) = (read(&a), read(&b));
+        let at = x.iter().zip(&y).position(|(p, q)| p != q).unwrap_or(0);
+        assert!(
+            x == y,
+            "{file} differs between two identical runs (at byte {at}: {:?} vs {:?})",
+            String::from_utf8_lossy(&x[at.saturating_sub(60)..(at + 40).min(x.len())]),
+            String::from_utf8_lossy(&y[at.saturating_sub(60)..(at + 40).min(y.len())])
+        );
+    }
 }

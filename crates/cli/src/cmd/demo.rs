@@ -118,10 +118,45 @@ fn busiest_support_class(ds: &Dataset, test: &[String]) -> Option<String> {
     Some(best.0.to_string())
 }
 
+/// Checks every argument before the first scene is made, so that a mistake is reported
+/// at once and not after minutes of simulation: the output folder, the classes, the
+/// target (one of the classes), the device, the number of scenes (the synthesiser's
+/// limits, at least 2 so that both image sets get one) and the training configuration
+/// made from them.
+fn check_args(a: &DemoArgs, data: &Path, run: &Path) -> anyhow::Result<()> {
+    mtgrasp_data::atomic::check_output_folder(&a.out, "--out")?;
+    let classes: Vec<String> = if a.classes.trim() == "all" {
+        mtgrasp_data::VMRD_CLASSES
+            .iter()
+            .map(|c| c.to_string())
+            .collect()
+    } else {
+        let names: Vec<&str> = a.classes.split(',').collect();
+        mtgrasp_sim::pile::class_indices(&names).context("--classes")?;
+        names.iter().map(|c| c.trim().to_string()).collect()
+    };
+    if let Some(t) = &a.target {
+        mtgrasp_scene::Target::Class(t.clone())
+            .check_known(&classes)
+            .context("--target: the demo's piles hold only the --classes")?;
+    }
+    mtgrasp_model::device_from_name(&a.device).context("--device")?;
+    if !(2..=9_999_999).contains(&a.scenes) {
+        anyhow::bail!(
+            "--scenes must be 2 to 9,999,999 (one pile at least for each of trainval and test), got {}",
+            a.scenes
+        );
+    }
+    let text = demo_config(a, data, run)?;
+    mtgrasp_train::config::TrainConfig::from_toml(&text, &a.out.join("demo-train.toml"))?;
+    Ok(())
+}
+
 /// Runs the demo.
 pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     let data = a.out.join("data");
     let run = a.out.join("run");
+    check_args(&a, &data, &run)?;
     let images = a.out.join("test-images");
     let predict = a.out.join("predict");
     println!(

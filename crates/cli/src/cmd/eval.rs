@@ -37,10 +37,10 @@ pub struct CornellArgs {
     #[arg(long, value_name = "K", requires = "split_file")]
     pub fold: Option<usize>,
     /// Jaccard index a grasp must exceed.
-    #[arg(long, value_name = "T", default_value_t = 0.25)]
+    #[arg(value_parser = crate::cmd::number_f64, long, value_name = "T", default_value_t = 0.25)]
     pub iou: f64,
     /// Angle difference (degrees, modulo 180) a grasp must stay under.
-    #[arg(long, value_name = "DEG", default_value_t = 30.0)]
+    #[arg(value_parser = crate::cmd::number_f64, long, value_name = "DEG", default_value_t = 30.0)]
     pub angle: f64,
     /// Pixel-raster IoU as GG-CNN / GR-ConvNet compute it (default: exact polygon IoU).
     #[arg(long)]
@@ -84,19 +84,19 @@ pub struct VmrdArgs {
     #[arg(long)]
     pub box_only_for_objects_without_grasps: bool,
     /// Ignore detections scoring at or below this (mAPg and detection mAP).
-    #[arg(long, value_name = "S", default_value_t = 0.01)]
+    #[arg(value_parser = crate::cmd::number_f32, long, value_name = "S", default_value_t = 0.01)]
     pub min_score: f32,
     /// Keep at most this many detections an image.
     #[arg(long, value_name = "N", default_value_t = 100)]
     pub max_per_image: usize,
     /// Box IoU (VOC "+1" convention) a detection must exceed.
-    #[arg(long, value_name = "T", default_value_t = 0.5)]
+    #[arg(value_parser = crate::cmd::number_f64, long, value_name = "T", default_value_t = 0.5)]
     pub box_iou: f64,
     /// Grasp Jaccard index a grasp must exceed.
-    #[arg(long, value_name = "T", default_value_t = 0.25)]
+    #[arg(value_parser = crate::cmd::number_f64, long, value_name = "T", default_value_t = 0.25)]
     pub grasp_iou: f64,
     /// Grasp angle difference (degrees, modulo 180) to stay under.
-    #[arg(long, value_name = "DEG", default_value_t = 30.0)]
+    #[arg(value_parser = crate::cmd::number_f64, long, value_name = "DEG", default_value_t = 30.0)]
     pub angle: f64,
     /// Pixel-raster grasp IoU (default: exact polygon IoU, as the reference).
     #[arg(long)]
@@ -105,7 +105,7 @@ pub struct VmrdArgs {
     #[arg(long)]
     pub od_all_point: bool,
     /// Relations use detections scoring above this.
-    #[arg(long, value_name = "S", default_value_t = 0.5)]
+    #[arg(value_parser = crate::cmd::number_f32, long, value_name = "S", default_value_t = 0.5)]
     pub relation_min_score: f32,
 }
 

@@ -12,6 +12,43 @@ pub mod sim_bench;
 pub mod synth;
 pub mod train;
 
+/// Parses a number flag: a number that does not fit (`1e999`) is "too large", not the
+/// infinity it would parse to, and `inf` or `nan` are refused by name, so that every
+/// range check after this sees a finite number.
+fn number<T: std::str::FromStr + Copy + Into<f64>>(
+    s: &str,
+    kind: &str,
+    max: f64,
+) -> Result<T, String> {
+    let v: T = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("{s:?} is not a number"))?;
+    let x: f64 = v.into();
+    if x.is_nan() {
+        return Err(format!("{s:?} is not a number"));
+    }
+    if x.is_infinite() {
+        let word = s.trim().trim_start_matches(['+', '-']).to_ascii_lowercase();
+        return Err(if word.starts_with("inf") {
+            "infinity is not accepted: give a finite number".to_string()
+        } else {
+            format!("{s} is too large (a {kind} holds at most about {max:.1e})")
+        });
+    }
+    Ok(v)
+}
+
+/// [`number`] for an `f32` flag.
+pub fn number_f32(s: &str) -> Result<f32, String> {
+    number(s, "32-bit float", f64::from(f32::MAX))
+}
+
+/// [`number`] for an `f64` flag.
+pub fn number_f64(s: &str) -> Result<f64, String> {
+    number(s, "64-bit float", f64::MAX)
+}
+
 /// Score above which `predict`, `plan` and `draw` show and plan objects and grasps by
 /// default: Darknet's detection threshold (`-thresh 0.25`). Evaluation uses everything above
 /// 0.01, as the reference does.
@@ -22,10 +59,10 @@ pub const DEFAULT_MIN_SCORE: f32 = 0.25;
 #[derive(clap::Args)]
 pub struct ScoreThresholds {
     /// Keep objects whose score is above this.
-    #[arg(long, default_value_t = mtgrasp_scene::PostprocessConfig::default().object_score_threshold)]
+    #[arg(value_parser = crate::cmd::number_f32, long, default_value_t = mtgrasp_scene::PostprocessConfig::default().object_score_threshold)]
     pub object_threshold: f32,
     /// Keep grasps whose score is above this.
-    #[arg(long, default_value_t = mtgrasp_scene::PostprocessConfig::default().grasp_score_threshold)]
+    #[arg(value_parser = crate::cmd::number_f32, long, default_value_t = mtgrasp_scene::PostprocessConfig::default().grasp_score_threshold)]
     pub grasp_threshold: f32,
 }
 
@@ -37,5 +74,25 @@ impl ScoreThresholds {
             grasp_score_threshold: self.grasp_threshold,
             ..mtgrasp_scene::PostprocessConfig::default()
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn number_flags_say_too_large_and_refuse_infinity() {
+        assert_eq!(number_f32("0.25"), Ok(0.25));
+        assert_eq!(number_f64("-3"), Ok(-3.0));
+        let e = number_f32("1e999").unwrap_err();
+        assert!(e.contains("1e999 is too large"), "{e}");
+        let e = number_f32("1e39").unwrap_err();
+        assert!(e.contains("too large"), "{e}");
+        assert!(number_f64("1e39").is_ok());
+        assert!(number_f32("inf").unwrap_err().contains("infinity"));
+        assert!(number_f32("-Infinity").unwrap_err().contains("infinity"));
+        assert!(number_f32("NaN").unwrap_err().contains("not a number"));
+        assert!(number_f32("abc").unwrap_err().contains("not a number"));
     }
 }

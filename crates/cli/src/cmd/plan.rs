@@ -31,7 +31,7 @@ pub struct PlanArgs {
     /// Plan with the objects and grasps scoring above this only (a predictions file keeps
     /// everything above 0.01 for evaluation); 0 uses every object of the record. Object
     /// indices in the plan are the record's either way.
-    #[arg(long, default_value_t = crate::cmd::DEFAULT_MIN_SCORE)]
+    #[arg(value_parser = crate::cmd::number_f32, long, default_value_t = crate::cmd::DEFAULT_MIN_SCORE)]
     pub min_score: f32,
     /// Print the plan as one JSON object instead of text.
     #[arg(long)]
@@ -56,7 +56,7 @@ pub struct DrawArgs {
     pub target: Option<Target>,
     /// Draw (and plan with) the objects and grasps scoring above this only; 0 draws every
     /// detection of the file.
-    #[arg(long, default_value_t = crate::cmd::DEFAULT_MIN_SCORE)]
+    #[arg(value_parser = crate::cmd::number_f32, long, default_value_t = crate::cmd::DEFAULT_MIN_SCORE)]
     pub min_score: f32,
 }
 
@@ -166,18 +166,30 @@ fn print_plan(plan: &PickPlan) {
     }
 }
 
+/// Checks a `--target` class before any work: it must be a VMRD class or the class of an
+/// object in the predictions file (a network trained on other classes writes them there).
+fn check_target(target: &Target, records: &[PredictionRecord]) -> anyhow::Result<()> {
+    let mut known: Vec<String> = mtgrasp_data::VMRD_CLASSES
+        .iter()
+        .map(|c| c.to_string())
+        .collect();
+    for o in records.iter().flat_map(|r| &r.objects) {
+        if !known.iter().any(|k| k.eq_ignore_ascii_case(o.class.trim())) {
+            known.push(o.class.trim().to_string());
+        }
+    }
+    target
+        .check_known(&known)
+        .context("--target: not a VMRD class, and no object in the predictions file has it")
+}
+
 /// Runs `mtgrasp plan`.
 pub fn run_plan(a: PlanArgs) -> anyhow::Result<ExitCode> {
     let records = read_predictions(&a.pred)?;
+    check_target(&a.target, &records)?;
     let record = pick_record(&records, a.image.as_deref(), &a.pred)?;
     let scene = Scene::from_record(record)
         .with_context(|| format!("{}: record \"{}\"", a.pred.display(), record.image))?;
-    if let Target::Class(c) = &a.target
-        && scene.objects_of_class(c).is_empty()
-        && mtgrasp_data::class_index(&mtgrasp_data::VMRD_CLASSES, c).is_none()
-    {
-        eprintln!("warning: \"{c}\" is not a VMRD class, and no detected object has it");
-    }
     let view = ConfidentView::new(&scene, a.min_score)?;
     let plan = view
         .plan(&record.image, &a.target, a.last_seen.as_ref())?
@@ -216,15 +228,13 @@ pub fn run_draw(a: DrawArgs) -> anyhow::Result<ExitCode> {
         bail!("--min-score must be in [0, 1], got {}", a.min_score);
     }
     let records = read_predictions(&a.pred)?;
+    if let Some(t) = &a.target {
+        check_target(t, &records)?;
+    }
     if !a.images.is_dir() {
         bail!("{}: not a folder (--images)", a.images.display());
     }
-    if a.out.exists() && !a.out.is_dir() {
-        bail!(
-            "{}: --out must be a folder (this is a file)",
-            a.out.display()
-        );
-    }
+    mtgrasp_data::atomic::check_output_folder(&a.out, "--out")?;
     let inside_images = ["", "JPEGImages"].iter().any(|sub| {
         match (a.images.join(sub).canonicalize(), a.out.canonicalize()) {
             (Ok(i), Ok(o)) => i == o,

@@ -39,7 +39,7 @@ pub struct PredictArgs {
     /// The pictures and the pick plan show objects and grasps scoring above this, what a
     /// robot should act on (Darknet's default detection threshold); the predictions file
     /// keeps everything above --object-threshold / --grasp-threshold for `mtgrasp eval`.
-    #[arg(long, default_value_t = crate::cmd::DEFAULT_MIN_SCORE)]
+    #[arg(value_parser = crate::cmd::number_f32, long, default_value_t = crate::cmd::DEFAULT_MIN_SCORE)]
     pub min_score: f32,
 }
 

@@ -37,7 +37,7 @@ pub struct ServeArgs {
     #[arg(long, default_value_t = Limits::default().max_queue)]
     pub max_queue: usize,
     /// Per-request timeout in seconds (504 beyond it).
-    #[arg(long, default_value_t = Limits::default().timeout.as_secs_f64())]
+    #[arg(value_parser = crate::cmd::number_f64, long, default_value_t = Limits::default().timeout.as_secs_f64())]
     pub timeout: f64,
     /// Post-processing thresholds (the answer / pictures show what scores above
     /// min_score among what they keep).

@@ -60,10 +60,10 @@ pub struct SimBenchArgs {
     #[arg(long, default_value_t = 10)]
     pub max_moves: u32,
     /// Gripper: largest opening, metres (the paper's Baxter: 0.075).
-    #[arg(long, default_value_t = 0.075)]
+    #[arg(value_parser = crate::cmd::number_f32, long, default_value_t = 0.075)]
     pub max_opening: f32,
     /// Act on objects and grasps scoring above this.
-    #[arg(long, default_value_t = super::DEFAULT_MIN_SCORE)]
+    #[arg(value_parser = crate::cmd::number_f32, long, default_value_t = super::DEFAULT_MIN_SCORE)]
     pub min_score: f32,
     /// Draw objects from these classes, comma-separated VMRD names. Default: the demo's
     /// eight (box, banana, apple, cup, screwdriver, tape, bottle, umbrella) plus the flat

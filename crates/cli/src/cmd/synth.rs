@@ -56,16 +56,16 @@ pub struct SynthArgs {
     #[arg(long, conflicts_with = "resume")]
     pub force: bool,
     /// Share of scenes in the VMRD `test` image set.
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(value_parser = crate::cmd::number_f32, long, default_value_t = 0.1)]
     pub test_fraction: f32,
     /// Tries per scene when it does not settle or does not meet its kind.
     #[arg(long, default_value_t = 4)]
     pub attempts: u32,
     /// Gripper: largest opening, metres.
-    #[arg(long, default_value_t = 0.10)]
+    #[arg(value_parser = crate::cmd::number_f32, long, default_value_t = 0.10)]
     pub max_opening: f32,
     /// Gripper: jaw (finger pad) size, metres.
-    #[arg(long, default_value_t = 0.02)]
+    #[arg(value_parser = crate::cmd::number_f32, long, default_value_t = 0.02)]
     pub jaw: f32,
     /// Negative grasps kept per object (Cornell `cneg`; default 4 for cornell, 0 for vmrd,
     /// which has positives only).
@@ -161,12 +161,7 @@ pub fn run(a: SynthArgs) -> anyhow::Result<ExitCode> {
             );
         }
     }
-    if a.out.exists() && !a.out.is_dir() {
-        anyhow::bail!(
-            "{}: --out must be a folder (this is a file)",
-            a.out.display()
-        );
-    }
+    mtgrasp_data::atomic::check_output_folder(&a.out, "--out")?;
     let bar = if a.quiet {
         ProgressBar::hidden()
     } else {

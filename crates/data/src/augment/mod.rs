@@ -73,7 +73,7 @@ pub struct Labelled {
 impl Labelled {
     /// Loads a sample's image (and depth, when it has one) with its labels.
     pub fn load(sample: &Sample) -> Result<Self, DataError> {
-        let rgb = crate::image_io::load_rgb(&sample.image_path)?;
+        let rgb = crate::image_io::load_network_rgb(&sample.image_path)?;
         let depth = match &sample.depth_path {
             Some(p) => Some(crate::image_io::load_depth(p)?),
             None => None,

@@ -1,0 +1,10 @@
+<annotation>
+  <filename>00016.jpg</filename>
+  <size><width>64</width><height>48</height><depth>3</depth></size>
+  <object>
+    <name>knife</name>
+    <bndbox><xmin>8</xmin><ymin>8</ymin><xmax>56</xmax><ymax>40</ymax></bndbox>
+    <index>1</index>
+    <father/><children/>
+  </object>
+</annotation>
