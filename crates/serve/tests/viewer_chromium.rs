@@ -2,14 +2,14 @@
 //! `.ci/run` installs it): the page is loaded from a running server with a real VMRD photo
 //! linked in its address (`/#image=data:...`, the same path as choosing a file), detects,
 //! and the test reads the page back after its scripts ran: the status line, the object
-//! table, and the canvas's record of what was drawn.
+//! table, and the canvas's record of what was drawn. (`docs/images/viewer-screenshot.sh`
+//! takes the README's picture the same way, with a trained network.)
 
 mod common;
 use common::*;
 
 use base64::Engine;
 use mtgrasp_serve::Limits;
-use std::path::Path;
 use std::process::Command;
 
 /// Chromium's flags for a quiet, sandbox-free, network-free headless run.
@@ -93,18 +93,4 @@ fn the_viewer_detects_a_vmrd_photo_in_headless_chromium() {
     assert!(dom.contains(&format!("done: {objects} objects")), "{dom}");
     // The JSON beside the picture is the server's answer for this image.
     assert!(dom.contains("\"image\": \"01121\""), "{dom}");
-
-    // A screenshot for the README, when asked for (docs/images/viewer.png is made so, with
-    // the demo's trained network: see docs/images/README.md).
-    if let Some(shot) = std::env::var_os("MTGRASP_VIEWER_SCREENSHOT") {
-        let ok = Command::new(&chromium)
-            .args(FLAGS)
-            .arg(format!("--user-data-dir={}", profile.display()))
-            .arg(format!("--screenshot={}", Path::new(&shot).display()))
-            .arg("--window-size=1400,900")
-            .arg(&url)
-            .status()
-            .unwrap();
-        assert!(ok.success());
-    }
 }
