@@ -9,10 +9,11 @@ use std::process::Command;
 
 #[test]
 fn the_python_client_gets_poses_in_the_robot_frame() {
-    if Command::new("python3").arg("--version").output().is_err() {
-        eprintln!("skipped: python3 is not installed");
+    let Some(python) =
+        mtgrasp_testutil::external_tool("MTGRASP_PYTHON", &["python3"], "apt-get install python3")
+    else {
         return;
-    }
+    };
     let dir = tempfile::tempdir().unwrap();
     let (server, _c) = serve_tiny(dir.path(), Limits::default());
     let img = dir.path().join("pile.png");
@@ -23,7 +24,7 @@ fn the_python_client_gets_poses_in_the_robot_frame() {
     std::fs::write(&pose, "1 0 0 0.3\n0 -1 0 0\n0 0 -1 1\n0 0 0 1\n").unwrap();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/client.py");
     let run = |extra: &[&str]| {
-        Command::new("python3")
+        Command::new(&python)
             .arg(&script)
             .args(["--url", &server.url(), "--image"])
             .arg(&img)

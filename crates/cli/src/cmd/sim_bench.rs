@@ -70,6 +70,10 @@ pub struct SimBenchArgs {
     /// covers notebook and towel.
     #[arg(long, value_name = "NAMES")]
     pub classes: Option<String>,
+    /// Classes a target may have, comma-separated VMRD names, or `all` (any object of the
+    /// pile). Default: the demo's eight; the flat covers are obstacles, not targets.
+    #[arg(long, value_name = "NAMES")]
+    pub target_classes: Option<String>,
     /// Image size `WxH` (the demo model was trained on 320x240).
     #[arg(long, default_value = "320x240", value_parser = parse_size)]
     pub size: (u32, u32),
@@ -173,6 +177,19 @@ pub fn run(a: SimBenchArgs) -> anyhow::Result<ExitCode> {
             .filter(|s| !s.is_empty())
             .collect();
         cfg.pile.classes = Some(class_indices(&names)?);
+    }
+    if let Some(list) = &a.target_classes {
+        cfg.target_classes = if list.trim() == "all" {
+            None
+        } else {
+            let names: Vec<&str> = list
+                .split(',')
+                .map(str::trim)
+                .filter(|s| !s.is_empty())
+                .collect();
+            class_indices(&names).context("--target-classes")?;
+            Some(names.iter().map(|n| n.to_string()).collect())
+        };
     }
     cfg.validate()?;
     let mut variants: Vec<String> = if a.perception.is_empty() {

@@ -116,6 +116,21 @@ pub const DEFAULT_CLASSES: [&str; 10] = [
     "towel",
 ];
 
+/// The classes targets are drawn from by default: the demo's eight, the classes its
+/// network learnt. The flat covers of [`DEFAULT_CLASSES`] are in the piles, as obstacles
+/// to remove, but never the target: a network that never saw a notebook cannot be asked
+/// to find one.
+pub const DEFAULT_TARGET_CLASSES: [&str; 8] = [
+    "box",
+    "banana",
+    "apple",
+    "cup",
+    "screwdriver",
+    "tape",
+    "bottle",
+    "umbrella",
+];
+
 /// Most trials per cell.
 pub const MAX_TRIALS: u32 = 10_000;
 
@@ -141,6 +156,9 @@ pub struct BenchConfig {
     /// The piles (kind and object count are set per trial; the gripper's opening is the
     /// robot's).
     pub pile: PileConfig,
+    /// Classes a target may have (VMRD names); `None`: any object of the pile.
+    #[serde(default)]
+    pub target_classes: Option<Vec<String>>,
 }
 
 impl BenchConfig {
@@ -171,6 +189,7 @@ impl BenchConfig {
             min_score: 0.25,
             robot,
             pile,
+            target_classes: Some(DEFAULT_TARGET_CLASSES.map(String::from).to_vec()),
         })
     }
 
@@ -419,6 +438,12 @@ mod tests {
             assert_eq!(a.success, a.failure.is_none());
             let b = run_trial(&cfg, &spec, &oracle, None).unwrap();
             assert_eq!(a.steps, b.steps, "same seed, same trial");
+            // Targets come from the target classes only (the flat covers are obstacles).
+            assert!(
+                DEFAULT_TARGET_CLASSES.contains(&a.target_class.as_str()),
+                "{}",
+                a.target_class
+            );
         }
     }
 

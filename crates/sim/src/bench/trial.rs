@@ -197,7 +197,16 @@ fn draw_pile(cfg: &BenchConfig, spec: &TrialSpec) -> Result<(PileState, u64, usi
             }
             Task::Is => s.target.into_iter().collect(),
         };
-        let candidates: Vec<usize> = candidates.into_iter().filter(|&t| unique(t)).collect();
+        let allowed = |t: usize| {
+            cfg.target_classes.as_ref().is_none_or(|list| {
+                list.iter()
+                    .any(|c| c.eq_ignore_ascii_case(&s.objects[t].class_name))
+            })
+        };
+        let candidates: Vec<usize> = candidates
+            .into_iter()
+            .filter(|&t| unique(t) && allowed(t))
+            .collect();
         if candidates.is_empty() {
             continue;
         }
