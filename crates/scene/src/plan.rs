@@ -9,8 +9,9 @@
 //!   what to remove to uncover it. With `last_seen` (the target's box in an earlier
 //!   frame), the candidate is the object whose box overlaps it most (by area; on a tie
 //!   the one higher in its pile, the fewest picks to look under, then the higher score);
-//!   otherwise, or when nothing overlaps it, a top-most object: the one on the highest
-//!   pile, then the largest box (it hides the most), then the best score. The steps
+//!   otherwise, or when nothing overlaps it, a top-most object: one with a paired grasp
+//!   (what the robot cannot grasp it cannot remove), then the one on the highest pile,
+//!   then the largest box (it hides the most), then the best score. The steps
 //!   remove what lies on the candidate, then the candidate. After executing the first
 //!   step the robot re-detects and plans again, until the target shows.
 
@@ -343,13 +344,16 @@ fn uncovering_candidate(
             return Some((i, StepReason::CoversLastSeen));
         }
     }
+    // A cover the robot can grasp first: an object with no paired grasp cannot be
+    // removed, so it is proposed only when no top-most object has one.
+    let graspable = |i: usize| objects[i].grasp.is_some();
     graph
         .top_most()
         .into_iter()
         .min_by(|&a, &b| {
-            graph
-                .height(b)
-                .cmp(&graph.height(a))
+            graspable(b)
+                .cmp(&graspable(a))
+                .then(graph.height(b).cmp(&graph.height(a)))
                 .then(objects[b].bbox.area().total_cmp(&objects[a].bbox.area()))
                 .then(objects[b].score.total_cmp(&objects[a].score))
                 .then(a.cmp(&b))
@@ -518,6 +522,28 @@ mod tests {
         );
         let p = plan_pick(&s, "img", &class("watch"), None).unwrap();
         assert_eq!(p.order, vec![1]);
+    }
+
+    #[test]
+    fn invisible_target_prefers_a_top_object_the_robot_can_grasp() {
+        let mut towel = object("towel", [200.0, 0.0, 400.0, 200.0], 0.6);
+        towel.grasp = None;
+        let s = scene(
+            vec![object("pen", [0.0, 0.0, 100.0, 10.0], 0.9), towel],
+            &[],
+        );
+        let p = plan_pick(&s, "img", &class("watch"), None).unwrap();
+        assert_eq!(p.order, vec![0], "the towel is larger but has no grasp");
+        // With no graspable top object at all, the rule falls back to the largest.
+        let mut pen = object("pen", [0.0, 0.0, 100.0, 10.0], 0.9);
+        pen.grasp = None;
+        let mut towel = object("towel", [200.0, 0.0, 400.0, 200.0], 0.6);
+        towel.grasp = None;
+        let s = scene(vec![pen, towel], &[]);
+        assert_eq!(
+            plan_pick(&s, "img", &class("watch"), None).unwrap().order,
+            vec![1]
+        );
     }
 
     #[test]
