@@ -41,6 +41,11 @@ enum Command {
     SimBench(cmd::sim_bench::SimBenchArgs),
     /// The whole pipeline on built-in synthetic data: synth, train, predict, eval, plan.
     Demo(cmd::demo::DemoArgs),
+    /// Write a trained network as an ONNX graph (batch norm folded).
+    Export(cmd::export::ExportArgs),
+    /// Time the forward pass of burn, ONNX Runtime and PyTorch in one run, a training
+    /// step, and the end-to-end frame.
+    Bench(cmd::bench::BenchArgs),
 }
 
 /// Runs one subcommand.
@@ -57,6 +62,8 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         Command::Synth(a) => cmd::synth::run(a),
         Command::SimBench(a) => cmd::sim_bench::run(a),
         Command::Demo(a) => cmd::demo::run(a),
+        Command::Export(a) => cmd::export::run(a),
+        Command::Bench(a) => cmd::bench::run(a),
     }
 }
 

@@ -33,6 +33,8 @@
 //!   trained on colour); a depth image is required when the input mode uses depth and must
 //!   have the colour image's size ([`files`], [`predict`]).
 //! - The network time includes reading the outputs back (where a lazy backend finishes).
+//! - [`Backend::Ort`] (cargo feature `ort`) runs the same network exported to ONNX in
+//!   ONNX Runtime; decoding and post-processing are shared.
 
 mod error;
 pub mod files;
@@ -41,4 +43,4 @@ mod predictor;
 pub mod weights;
 
 pub use error::InferError;
-pub use predictor::{Predictor, Timings};
+pub use predictor::{Backend, Predictor, Timings};

@@ -40,6 +40,8 @@ pub struct PredictRequest {
     pub out: PathBuf,
     /// burn backend name (`flex`, `cuda`, `wgpu`).
     pub device: String,
+    /// The engine of the forward pass (burn on `device`, or ONNX Runtime).
+    pub backend: crate::Backend,
     /// Post-processing thresholds of the predictions file (the evaluation keeps every
     /// detection above them: 0.01 by default, as the reference).
     pub postprocess: PostprocessConfig,
@@ -189,6 +191,7 @@ pub fn predict_images(
     check_out(req)?;
     let device: Device = mtgrasp_model::device_from_name(&req.device)?;
     let (predictor, weights) = Predictor::load(&req.weights, device, req.postprocess.clone())?;
+    let predictor = predictor.with_backend(req.backend)?;
     if let Some(t) = &req.target {
         t.check_known(&predictor.config().classes)?;
     }

@@ -4,10 +4,15 @@
 use crate::InferError;
 use crate::weights::resolve_weights;
 use burn::module::Module;
+#[cfg(feature = "ort")]
+use burn::tensor::TensorData;
 use mtgrasp_data::DepthImage;
 use mtgrasp_data::image_io::RgbImage;
+#[cfg(feature = "ort")]
+use mtgrasp_model::Tensor;
 use mtgrasp_model::{
-    Device, InputTransform, ModelConfig, MultiTaskNet, decode, prepare_chw, stack_inputs,
+    Device, HeadOutputs, InputTransform, ModelConfig, MultiTaskNet, decode, prepare_chw,
+    stack_inputs,
 };
 use mtgrasp_scene::{PostprocessConfig, Scene, postprocess};
 use std::path::{Path, PathBuf};
@@ -31,10 +36,39 @@ impl Timings {
     }
 }
 
+/// Which engine runs the forward pass; everything after it (decoding, post-processing,
+/// planning) is the same code.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Backend {
+    /// The burn network on its device (`--device`). The default.
+    #[default]
+    Burn,
+    /// The network exported to ONNX in memory and run by ONNX Runtime on the CPU, with
+    /// this many intra-op threads (`None`: one per core). Needs the cargo feature `ort`
+    /// and the ONNX Runtime library at run time.
+    Ort {
+        /// Intra-op threads.
+        threads: Option<usize>,
+    },
+}
+
+impl std::str::FromStr for Backend {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "burn" => Ok(Self::Burn),
+            "ort" => Ok(Self::Ort { threads: None }),
+            _ => Err(format!("unknown backend {s:?}: use burn or ort")),
+        }
+    }
+}
+
 /// A network ready for inference, with its post-processing.
 pub struct Predictor {
     net: MultiTaskNet,
     device: Device,
+    #[cfg(feature = "ort")]
+    ort: Option<mtgrasp_onnx::runtime::OrtNetwork>,
     /// Post-processing applied to the decoded detections.
     pub postprocess: PostprocessConfig,
 }
@@ -46,8 +80,76 @@ impl Predictor {
         Self {
             net: net.valid(),
             device: device.without_autodiff(),
+            #[cfg(feature = "ort")]
+            ort: None,
             postprocess,
         }
+    }
+
+    /// Runs the forward pass with `backend` from now on. [`Backend::Ort`] exports the
+    /// network and opens it in ONNX Runtime; it fails with a message saying how to get
+    /// the library when it is missing, or how to build mtgrasp with it.
+    pub fn with_backend(self, backend: Backend) -> Result<Self, InferError> {
+        match backend {
+            #[cfg(feature = "ort")]
+            Backend::Burn => Ok(Self { ort: None, ..self }),
+            #[cfg(not(feature = "ort"))]
+            Backend::Burn => Ok(self),
+            #[cfg(feature = "ort")]
+            Backend::Ort { threads } => {
+                let ort = mtgrasp_onnx::runtime::OrtNetwork::new(&self.net, threads)
+                    .map_err(|e| InferError::Invalid(e.to_string()))?;
+                Ok(Self {
+                    ort: Some(ort),
+                    ..self
+                })
+            }
+            #[cfg(not(feature = "ort"))]
+            Backend::Ort { .. } => Err(InferError::Invalid(
+                "--backend ort: this mtgrasp was built without ONNX Runtime support; \
+                 rebuild it with `cargo build --release --features ort` (the library itself \
+                 is loaded at run time: `pip install onnxruntime`, then ORT_DYLIB_PATH)"
+                    .into(),
+            )),
+        }
+    }
+
+    /// The backend in use.
+    pub fn backend(&self) -> &'static str {
+        #[cfg(feature = "ort")]
+        if self.ort.is_some() {
+            return "ort";
+        }
+        "burn"
+    }
+
+    /// The forward pass of a prepared batch with the chosen backend.
+    fn forward(&self, inputs: &[Vec<f32>]) -> Result<HeadOutputs, InferError> {
+        #[cfg(feature = "ort")]
+        if let Some(ort) = &self.ort {
+            let cfg = self.net.config();
+            let (c, s) = (cfg.input.mode.channels(), cfg.input.size);
+            let per = c * s * s;
+            if let Some(bad) = inputs.iter().find(|x| x.len() != per) {
+                return Err(InferError::Invalid(format!(
+                    "a prepared input has {} values, the network takes {per} ({c}x{s}x{s})",
+                    bad.len()
+                )));
+            }
+            let x: Vec<f32> = inputs.concat();
+            let outs = ort
+                .run(x, [inputs.len(), c, s, s])
+                .map_err(|e| InferError::Invalid(e.to_string()))?;
+            let flex = Device::flex();
+            let mut tensors: Vec<Tensor<4>> = outs
+                .into_iter()
+                .map(|(dims, v)| Tensor::from_data(TensorData::new(v, dims), &flex))
+                .collect();
+            let gd = tensors.split_off(self.net.od_heads.len().min(tensors.len()));
+            return Ok(HeadOutputs { od: tensors, gd });
+        }
+        let x = stack_inputs(inputs, self.net.config(), &self.device)?;
+        Ok(self.net.forward(x)?)
     }
 
     /// Loads the weights `path` names (see [`resolve_weights`]) onto `device`; also
@@ -63,6 +165,8 @@ impl Predictor {
             Self {
                 net,
                 device,
+                #[cfg(feature = "ort")]
+                ort: None,
                 postprocess,
             },
             file,
@@ -92,8 +196,7 @@ impl Predictor {
         }
         let cfg = self.net.config();
         let t0 = Instant::now();
-        let x = stack_inputs(inputs, cfg, &self.device)?;
-        let out = self.net.forward(x)?;
+        let out = self.forward(inputs)?;
         // Decoding reads the outputs back, which is where a lazy backend finishes its
         // work; count the read-back as network time.
         let min_score = self
@@ -140,5 +243,93 @@ impl Predictor {
                 postprocess: post,
             },
         ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mtgrasp_model::InputMode;
+
+    #[cfg(feature = "ort")]
+    fn frame() -> RgbImage {
+        RgbImage::from_fn(200, 150, |x, y| {
+            image::Rgb([(x % 256) as u8, (y % 256) as u8, 90])
+        })
+    }
+
+    #[test]
+    fn ort_without_the_feature_or_library_is_a_clear_error() {
+        let dev = Device::flex();
+        let net = MultiTaskNet::new(&ModelConfig::tiny_cornell(64, InputMode::Rgd), &dev).unwrap();
+        let p = Predictor::new(&net, dev, PostprocessConfig::default());
+        assert_eq!(p.backend(), "burn");
+        if cfg!(feature = "ort") {
+            return; // the feature's test below runs it for real
+        }
+        let e = p
+            .with_backend(Backend::Ort { threads: None })
+            .err()
+            .expect("no ort feature in this build");
+        assert!(e.to_string().contains("--features ort"), "{e}");
+        assert_eq!("ort".parse::<Backend>(), Ok(Backend::Ort { threads: None }));
+        assert!(
+            "tensorrt"
+                .parse::<Backend>()
+                .unwrap_err()
+                .contains("burn or ort")
+        );
+    }
+
+    /// The same scene from both backends: every object and grasp, scores to 1e-4.
+    #[cfg(feature = "ort")]
+    #[test]
+    fn ort_and_burn_predict_the_same_scene() {
+        if mtgrasp_testutil::external_tool(
+            "ORT_DYLIB_PATH",
+            &["libonnxruntime.so"],
+            "pip install onnxruntime, then set ORT_DYLIB_PATH to its capi/libonnxruntime.so*",
+        )
+        .is_none()
+        {
+            return;
+        }
+        let dev = Device::flex();
+        dev.seed(3);
+        let cfg = ModelConfig::tiny_vmrd(64, &["a", "b"]);
+        let net = MultiTaskNet::new(&cfg, &dev).unwrap();
+        let rgb = frame();
+        // a fresh network scores about the prior (0.01): keep everything above 0.001
+        let post = PostprocessConfig {
+            object_score_threshold: 0.001,
+            grasp_score_threshold: 0.001,
+            ..PostprocessConfig::default()
+        };
+        let burn = Predictor::new(&net, dev.clone(), post.clone());
+        let ort = Predictor::new(&net, dev, post)
+            .with_backend(Backend::Ort { threads: Some(1) })
+            .unwrap();
+        assert_eq!(ort.backend(), "ort");
+        let (a, _) = burn.predict(&rgb, None).unwrap();
+        let (b, _) = ort.predict(&rgb, None).unwrap();
+        assert_eq!(a.objects.len(), b.objects.len());
+        assert_eq!(a.grasps.len(), b.grasps.len());
+        assert!(!a.grasps.is_empty());
+        for (x, y) in a.grasps.iter().zip(&b.grasps) {
+            assert!(
+                (x.score - y.score).abs() < 1e-4,
+                "{} vs {}",
+                x.score,
+                y.score
+            );
+        }
+        for (x, y) in a.objects.iter().zip(&b.objects) {
+            assert!(
+                (x.score - y.score).abs() < 1e-4,
+                "{} vs {}",
+                x.score,
+                y.score
+            );
+        }
     }
 }

@@ -202,7 +202,8 @@ pub struct DetectResponse {
 pub struct ModelInfo {
     /// The weights file served.
     pub weights: String,
-    /// burn backend.
+    /// The forward pass: the burn device name (`flex`, `cuda`, `wgpu`), or `ort (ONNX
+    /// Runtime, CPU)`.
     pub backend: String,
     /// Class names, in the network's order.
     pub classes: Vec<String>,

@@ -68,6 +68,8 @@ pub struct ServeConfig {
     pub addr: SocketAddr,
     /// burn backend name (`flex`, `cuda`, `wgpu`).
     pub device: String,
+    /// The engine of the forward pass (burn on `device`, or ONNX Runtime).
+    pub backend: mtgrasp_infer::Backend,
     /// The network's post-processing.
     pub postprocess: PostprocessConfig,
     /// Requests per forward pass, at most (default 4: on 2 CPU cores the demo network
@@ -86,6 +88,7 @@ impl ServeConfig {
             weights: weights.into(),
             addr: SocketAddr::from(([127, 0, 0, 1], 8080)),
             device: "flex".into(),
+            backend: mtgrasp_infer::Backend::Burn,
             postprocess: PostprocessConfig::default(),
             max_batch: 4,
             limits: Limits::default(),
@@ -196,13 +199,17 @@ pub fn start(cfg: ServeConfig) -> Result<RunningServer, ServeError> {
     let w = worker::spawn(
         &cfg.weights,
         &cfg.device,
+        cfg.backend,
         cfg.postprocess.clone(),
         cfg.max_batch,
         cfg.limits.max_queue,
     )?;
     let info = ModelInfo {
         weights: w.weights.display().to_string(),
-        backend: cfg.device.clone(),
+        backend: match cfg.backend {
+            mtgrasp_infer::Backend::Burn => cfg.device.clone(),
+            mtgrasp_infer::Backend::Ort { .. } => "ort (ONNX Runtime, CPU)".to_string(),
+        },
         classes: w.config.classes.clone(),
         input_size: w.config.input.size,
         input_mode: format!("{:?}", w.config.input.mode),

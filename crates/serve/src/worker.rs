@@ -42,6 +42,7 @@ pub(crate) struct Worker {
 pub(crate) fn spawn(
     weights: &Path,
     device: &str,
+    backend: mtgrasp_infer::Backend,
     postprocess: PostprocessConfig,
     max_batch: usize,
     capacity: usize,
@@ -55,7 +56,11 @@ pub(crate) fn spawn(
         .spawn(move || {
             let loaded = mtgrasp_model::device_from_name(&device)
                 .map_err(|e| e.to_string())
-                .and_then(|d| Predictor::load(&weights, d, postprocess).map_err(|e| e.to_string()));
+                .and_then(|d| Predictor::load(&weights, d, postprocess).map_err(|e| e.to_string()))
+                .and_then(|(p, file)| match p.with_backend(backend) {
+                    Ok(p) => Ok((p, file)),
+                    Err(e) => Err(e.to_string()),
+                });
             let predictor = match loaded {
                 Ok((p, file)) => {
                     let _ = ready_tx.send(Ok((p.config().clone(), file)));

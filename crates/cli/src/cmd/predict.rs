@@ -32,6 +32,10 @@ pub struct PredictArgs {
     /// burn backend: flex (CPU), cuda, cuda:N, wgpu.
     #[arg(long, default_value = "flex")]
     pub device: String,
+    /// Forward-pass engine: burn (on --device) or ort (ONNX Runtime on the CPU: needs the
+    /// `ort` build feature and the library, see the README).
+    #[arg(long, default_value = "burn")]
+    pub backend: mtgrasp_infer::Backend,
     /// Post-processing thresholds (the answer / pictures show what scores above
     /// min_score among what they keep).
     #[command(flatten)]
@@ -93,6 +97,7 @@ pub fn run(a: PredictArgs) -> anyhow::Result<ExitCode> {
         target: a.target,
         out: a.out,
         device: a.device,
+        backend: a.backend,
         postprocess,
         min_score: a.min_score,
     };

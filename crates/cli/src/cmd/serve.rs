@@ -21,6 +21,10 @@ pub struct ServeArgs {
     /// burn backend: flex (CPU), cuda, cuda:N, wgpu.
     #[arg(long, default_value = "flex")]
     pub device: String,
+    /// Forward-pass engine: burn (on --device) or ort (ONNX Runtime on the CPU: needs the
+    /// `ort` build feature and the library, see the README).
+    #[arg(long, default_value = "burn")]
+    pub backend: mtgrasp_infer::Backend,
     /// Requests run together in one forward pass, at most.
     #[arg(long, default_value_t = 4)]
     pub max_batch: usize,
@@ -54,6 +58,7 @@ pub fn run(a: ServeArgs) -> anyhow::Result<ExitCode> {
     let cfg = ServeConfig {
         addr: a.addr,
         device: a.device,
+        backend: a.backend,
         postprocess,
         max_batch: a.max_batch,
         limits: Limits {

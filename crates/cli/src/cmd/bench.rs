@@ -1,0 +1,564 @@
+//! `mtgrasp bench`: the forward pass of burn (flex, the pure-Rust CPU backend), ONNX
+//! Runtime (build feature `ort`) and PyTorch eager (`benches/torch_twin.py`, embedded in
+//! the binary, run with `--python`) timed in one run on the same network and weights, one
+//! training step of burn against PyTorch, the machine's GEMM floor, and the end-to-end
+//! frame (image in, pick plan out) per backend: one table.
+
+use anyhow::{Context, bail};
+use clap::Args;
+use mtgrasp_infer::weights::resolve_weights;
+use mtgrasp_infer::{Backend, Predictor};
+use mtgrasp_model::{Device, InputMode, ModelConfig, MultiTaskNet, Tensor};
+use mtgrasp_scene::{ConfidentView, PostprocessConfig, Target};
+use std::path::Path;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+/// The twin script, written to a temporary folder when PyTorch is timed.
+const TORCH_TWIN: &str = include_str!("../../../../benches/torch_twin.py");
+
+/// Arguments of `mtgrasp bench`.
+#[derive(Args)]
+pub struct BenchArgs {
+    /// The network: `cornell-paper` or `vmrd-paper` (the paper's networks, freshly
+    /// initialised), a training config (`.toml`), or trained weights (a `.safetensors`
+    /// file, a checkpoint folder or a training run folder).
+    #[arg(long, value_name = "PRESET_OR_FILE")]
+    pub config: String,
+    /// Batch sizes of the forward pass, comma-separated (1 to 64 each).
+    #[arg(long, value_delimiter = ',', default_value = "1")]
+    pub batch: Vec<usize>,
+    /// Threads of every path (burn's rayon pool, ONNX Runtime's intra-op threads,
+    /// torch.set_num_threads); default: one per core.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Timed runs of each measurement (1 to 1000), after --warmup untimed ones.
+    #[arg(long, default_value_t = 10)]
+    pub runs: usize,
+    /// Untimed runs first (0 to 100).
+    #[arg(long, default_value_t = 2)]
+    pub warmup: usize,
+    /// Input side in pixels (a multiple of 32, at most 2048); default the network's.
+    #[arg(long)]
+    pub size: Option<usize>,
+    /// Batch of the training-step comparison; 0 skips it.
+    #[arg(long, default_value_t = 2)]
+    pub train_batch: usize,
+    /// Python with torch for the PyTorch twin (skipped, with a message, when torch is
+    /// missing); `none` skips it.
+    #[arg(long, default_value = "python3")]
+    pub python: String,
+}
+
+/// Median, min and max of some runs, milliseconds.
+#[derive(Debug, Clone, Copy)]
+struct Stats {
+    median: f64,
+    min: f64,
+    max: f64,
+}
+
+impl Stats {
+    fn of(times: &[Duration]) -> Self {
+        let mut ms: Vec<f64> = times.iter().map(|d| d.as_secs_f64() * 1e3).collect();
+        ms.sort_by(f64::total_cmp);
+        let n = ms.len();
+        let median = if n == 0 {
+            f64::NAN
+        } else if n % 2 == 1 {
+            ms[n / 2]
+        } else {
+            (ms[n / 2 - 1] + ms[n / 2]) / 2.0
+        };
+        Self {
+            median,
+            min: ms.first().copied().unwrap_or(f64::NAN),
+            max: ms.last().copied().unwrap_or(f64::NAN),
+        }
+    }
+
+    fn from_json(v: &serde_json::Value) -> Option<Self> {
+        Some(Self {
+            median: v.get("median")?.as_f64()?,
+            min: v.get("min")?.as_f64()?,
+            max: v.get("max")?.as_f64()?,
+        })
+    }
+}
+
+fn time_runs(
+    warmup: usize,
+    runs: usize,
+    mut f: impl FnMut() -> anyhow::Result<()>,
+) -> anyhow::Result<Stats> {
+    let mut times = Vec::with_capacity(runs);
+    for i in 0..warmup + runs {
+        let t = Instant::now();
+        f()?;
+        if i >= warmup {
+            times.push(t.elapsed());
+        }
+    }
+    Ok(Stats::of(&times))
+}
+
+fn check_args(a: &BenchArgs) -> anyhow::Result<()> {
+    if a.batch.is_empty() || a.batch.iter().any(|&b| b == 0 || b > 64) {
+        bail!(
+            "--batch: each batch size must be in 1..=64, got {:?}",
+            a.batch
+        );
+    }
+    if a.threads.is_some_and(|t| t == 0 || t > 256) {
+        bail!("--threads must be in 1..=256");
+    }
+    if a.runs == 0 || a.runs > 1000 {
+        bail!("--runs must be in 1..=1000");
+    }
+    if a.warmup > 100 {
+        bail!("--warmup must be at most 100");
+    }
+    if a.train_batch > 64 {
+        bail!("--train-batch must be at most 64");
+    }
+    if let Some(s) = a.size
+        && (s == 0 || s % 32 != 0 || s > 2048)
+    {
+        bail!("--size must be a positive multiple of 32, at most 2048; got {s}");
+    }
+    Ok(())
+}
+
+/// The network to time and where it came from.
+fn network(spec: &str) -> anyhow::Result<(MultiTaskNet, String)> {
+    let dev = Device::flex();
+    dev.seed(0);
+    let fresh = |cfg: ModelConfig, what: &str| -> anyhow::Result<(MultiTaskNet, String)> {
+        Ok((
+            MultiTaskNet::new(&cfg, &dev)?,
+            format!("{what} (freshly initialised)"),
+        ))
+    };
+    match spec {
+        "cornell-paper" => fresh(ModelConfig::cornell_paper(), "cornell-paper"),
+        "vmrd-paper" => fresh(ModelConfig::vmrd_paper(), "vmrd-paper"),
+        _ if spec.ends_with(".toml") => {
+            let path = Path::new(spec);
+            let text = std::fs::read_to_string(path).with_context(|| format!("reading {spec}"))?;
+            let cfg = mtgrasp_train::config::TrainConfig::from_toml(&text, path)?;
+            fresh(cfg.model, spec)
+        }
+        _ => {
+            let file = resolve_weights(Path::new(spec))?;
+            let net = MultiTaskNet::load(&file, &dev)?;
+            Ok((net, file.display().to_string()))
+        }
+    }
+}
+
+fn describe(cfg: &ModelConfig) -> String {
+    let kind = format!("{:?}", cfg.backbone.kind);
+    let heads = if cfg.od_head().is_some() {
+        format!("OD + reasoning ({} classes) and GD", cfg.classes.len())
+    } else {
+        "GD only".to_string()
+    };
+    format!(
+        "{kind} width {}, {heads}, {:?} input",
+        cfg.backbone.width_multiplier, cfg.input.mode
+    )
+}
+
+/// float32 GEMM rate of burn's CPU backend, GFLOP/s (median of 5 products of 1024x1024).
+fn burn_sgemm_gflops() -> f64 {
+    let dev = Device::flex();
+    let n = 1024;
+    let a: Tensor<2> = Tensor::ones([n, n], &dev);
+    let b: Tensor<2> = Tensor::ones([n, n], &dev);
+    let mut times = Vec::new();
+    for i in 0..7 {
+        let t = Instant::now();
+        let c = a.clone().matmul(b.clone());
+        let _ = c.into_data();
+        if i >= 2 {
+            times.push(t.elapsed());
+        }
+    }
+    let s = Stats::of(&times).median / 1e3;
+    2.0 * (n as f64).powi(3) / s / 1e9
+}
+
+/// What the twin printed, or why it did not run.
+fn run_torch_twin(
+    a: &BenchArgs,
+    weights: &Path,
+    onnx: &Path,
+    size: usize,
+    dir: &Path,
+) -> Result<serde_json::Value, String> {
+    if a.python == "none" {
+        return Err("skipped (--python none)".into());
+    }
+    let script = dir.join("torch_twin.py");
+    std::fs::write(&script, TORCH_TWIN)
+        .map_err(|e| format!("writing {}: {e}", script.display()))?;
+    let mut cmd = std::process::Command::new(&a.python);
+    cmd.arg(&script)
+        .arg("--weights")
+        .arg(weights)
+        .arg("--onnx")
+        .arg(onnx)
+        .args(["--size", &size.to_string()])
+        .args([
+            "--batch",
+            &a.batch
+                .iter()
+                .map(|b| b.to_string())
+                .collect::<Vec<_>>()
+                .join(","),
+        ])
+        .args([
+            "--runs",
+            &a.runs.to_string(),
+            "--warmup",
+            &a.warmup.to_string(),
+        ])
+        .args([
+            "--train-batch",
+            &a.train_batch.to_string(),
+            "--train-runs",
+            &a.runs.min(5).to_string(),
+        ]);
+    if let Some(t) = a.threads {
+        cmd.args(["--threads", &t.to_string()]);
+    }
+    let out = cmd
+        .output()
+        .map_err(|e| format!("could not run {}: {e}", a.python))?;
+    let stderr = String::from_utf8_lossy(&out.stderr).trim().to_string();
+    match out.status.code() {
+        Some(0) | Some(4) => {
+            let v: serde_json::Value = serde_json::from_slice(&out.stdout)
+                .map_err(|e| format!("the twin's output is not JSON: {e}"))?;
+            if out.status.code() == Some(4) {
+                return Err(format!(
+                    "the PyTorch twin's outputs differ from the exported graph: {}",
+                    v["onnx_check"]
+                ));
+            }
+            Ok(v)
+        }
+        Some(3) => Err(format!("PyTorch not timed: {stderr}")),
+        _ => Err(format!(
+            "the PyTorch twin failed ({}): {stderr}",
+            out.status
+        )),
+    }
+}
+
+#[cfg(feature = "ort")]
+fn ort_network(
+    net: &MultiTaskNet,
+    threads: Option<usize>,
+) -> Result<mtgrasp_onnx::runtime::OrtNetwork, String> {
+    mtgrasp_onnx::runtime::OrtNetwork::new(net, threads).map_err(|e| e.to_string())
+}
+
+/// A frame like a robot's: a 640x480 image of noise and, for depth inputs, a flat table
+/// 0.7 m away with a bump.
+fn test_frame(
+    mode: InputMode,
+) -> (
+    mtgrasp_data::image_io::RgbImage,
+    Option<mtgrasp_data::DepthImage>,
+) {
+    let (w, h) = (640u32, 480u32);
+    let rgb = mtgrasp_data::image_io::RgbImage::from_fn(w, h, |x, y| {
+        let v = ((x * 31 + y * 17) % 251) as u8;
+        image::Rgb([v, v.wrapping_mul(3), 255 - v])
+    });
+    let depth = mode.needs_depth().then(|| {
+        let data = (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as f32, (i / w) as f32);
+                let r = ((x - 320.0).powi(2) + (y - 240.0).powi(2)).sqrt();
+                if r < 80.0 { 0.65 } else { 0.7 }
+            })
+            .collect();
+        mtgrasp_data::DepthImage {
+            width: w,
+            height: h,
+            data,
+        }
+    });
+    (rgb, depth)
+}
+
+/// Runs `mtgrasp bench`.
+pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
+    check_args(&a)?;
+    if let Some(t) = a.threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build_global()
+            .context("setting burn's thread pool")?;
+    }
+    let threads = a.threads.unwrap_or_else(rayon::current_num_threads);
+    let (net, origin) = network(&a.config)?;
+    let cfg = net.config().clone();
+    let size = a.size.unwrap_or(cfg.input.size);
+    let c = cfg.input.mode.channels();
+    let dir = tempfile::tempdir().context("temporary folder")?;
+    let weights = dir.path().join("net.safetensors");
+    net.save(&weights)?;
+    let onnx = dir.path().join("net.onnx");
+    let model = mtgrasp_onnx::export(&net, &mtgrasp_onnx::ExportOptions::default())?;
+    std::fs::write(&onnx, mtgrasp_onnx::to_bytes(&model)).context("writing the ONNX file")?;
+    let flops_per_image = mtgrasp_onnx::conv_flops(&model, 1, size, size)?;
+
+    println!(
+        "mtgrasp bench: {origin}: {}, {size} px; {threads} thread(s); median of {} runs after {} warm-up",
+        describe(&cfg),
+        a.runs,
+        a.warmup
+    );
+    eprintln!("timing burn (flex) ...");
+    let burn_gflops = burn_sgemm_gflops();
+    let mut burn_fwd = Vec::new();
+    for &b in &a.batch {
+        let values: Vec<f32> = (0..b * c * size * size)
+            .map(|i| ((i * 7919) % 1000) as f32 / 1000.0)
+            .collect();
+        let x: Tensor<4> = Tensor::from_data(
+            burn::tensor::TensorData::new(values, [b, c, size, size]),
+            &Device::flex(),
+        );
+        let s = time_runs(a.warmup, a.runs, || {
+            let out = net.forward(x.clone())?;
+            for t in out.od.into_iter().chain(out.gd) {
+                let _ = t.into_data();
+            }
+            Ok(())
+        })?;
+        burn_fwd.push(s);
+    }
+
+    #[cfg(feature = "ort")]
+    let ort: Result<mtgrasp_onnx::runtime::OrtNetwork, String> = {
+        eprintln!("timing ONNX Runtime ...");
+        ort_network(&net, a.threads)
+    };
+    #[cfg(not(feature = "ort"))]
+    let ort: Result<(), String> = Err("not built (cargo build --release --features ort)".into());
+    let mut ort_fwd: Vec<Result<Stats, String>> = Vec::new();
+    for &b in &a.batch {
+        #[cfg(feature = "ort")]
+        let r = match &ort {
+            Ok(session) => {
+                let values: Vec<f32> = (0..b * c * size * size)
+                    .map(|i| ((i * 7919) % 1000) as f32 / 1000.0)
+                    .collect();
+                time_runs(a.warmup, a.runs, || {
+                    session.run(values.clone(), [b, c, size, size])?;
+                    Ok(())
+                })
+                .map_err(|e| e.to_string())
+            }
+            Err(e) => Err(e.clone()),
+        };
+        #[cfg(not(feature = "ort"))]
+        let r = {
+            let _ = b;
+            ort.clone().map(|()| unreachable!())
+        };
+        ort_fwd.push(r);
+    }
+
+    eprintln!("timing PyTorch (benches/torch_twin.py) ...");
+    let torch = run_torch_twin(&a, &weights, &onnx, size, dir.path());
+    let torch_fwd = |b: usize| -> Option<Stats> {
+        torch
+            .as_ref()
+            .ok()
+            .and_then(|v| Stats::from_json(&v["forward_ms"][b.to_string()]))
+    };
+    let torch_gflops = torch.as_ref().ok().and_then(|v| v["sgemm_gflops"].as_f64());
+    let gemm_rate = burn_gflops.max(torch_gflops.unwrap_or(0.0));
+
+    let burn_train = if a.train_batch > 0 {
+        eprintln!("timing a burn training step ...");
+        let times = mtgrasp_train::step_timing::time_train_steps(
+            &cfg,
+            a.train_batch,
+            size,
+            1.min(a.warmup),
+            a.runs.min(5),
+        )?;
+        Some(Stats::of(&times))
+    } else {
+        None
+    };
+    let torch_train = torch
+        .as_ref()
+        .ok()
+        .and_then(|v| Stats::from_json(&v["train_step_ms"]));
+
+    println!(
+        "conv FLOPs per image: {:.2} GFLOP; SGEMM rate: burn {burn_gflops:.1} GFLOP/s, PyTorch {}; GEMM floor at {gemm_rate:.1} GFLOP/s",
+        flops_per_image / 1e9,
+        torch_gflops.map_or("n/a".to_string(), |g| format!("{g:.1} GFLOP/s"))
+    );
+    println!();
+    println!(
+        "| path | batch | median ms | min ms | max ms | vs PyTorch | GEMM floor ms | floor / median |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    let row = |path: &str,
+               b: usize,
+               s: Result<Stats, String>,
+               torch: Option<Stats>,
+               floor: Option<f64>| {
+        match s {
+            Ok(s) => {
+                let vs = torch.map_or("n/a".to_string(), |t| {
+                    format!("{:.2}x", t.median / s.median)
+                });
+                let (fl, pct) = floor.map_or(("".to_string(), "".to_string()), |f| {
+                    (format!("{f:.0}"), format!("{:.0} %", 100.0 * f / s.median))
+                });
+                println!(
+                    "| {path} | {b} | {:.1} | {:.1} | {:.1} | {vs} | {fl} | {pct} |",
+                    s.median, s.min, s.max
+                );
+            }
+            Err(e) => println!("| {path} | {b} | n/a: {e} | | | | | |"),
+        }
+    };
+    for (i, &b) in a.batch.iter().enumerate() {
+        let floor = Some(flops_per_image * b as f64 / (gemm_rate * 1e9) * 1e3);
+        let t = torch_fwd(b);
+        row("forward, burn flex", b, Ok(burn_fwd[i]), t, floor);
+        row("forward, ONNX Runtime", b, ort_fwd[i].clone(), t, floor);
+        row(
+            "forward, PyTorch eager",
+            b,
+            t.ok_or_else(|| {
+                torch
+                    .as_ref()
+                    .err()
+                    .cloned()
+                    .unwrap_or_else(|| "no timing".into())
+            }),
+            t,
+            floor,
+        );
+    }
+    if let Some(bt) = burn_train {
+        let tb = a.train_batch;
+        row(
+            "training step, burn flex (Adam)",
+            tb,
+            Ok(bt),
+            torch_train,
+            None,
+        );
+        row(
+            "training step, PyTorch eager (Adam)",
+            tb,
+            torch_train.ok_or_else(|| {
+                torch
+                    .as_ref()
+                    .err()
+                    .cloned()
+                    .unwrap_or_else(|| "no timing".into())
+            }),
+            torch_train,
+            None,
+        );
+    }
+    if let Ok(v) = &torch
+        && let Some(chk) = v.get("onnx_check").filter(|c| !c.is_null())
+    {
+        println!("\nPyTorch twin vs the exported ONNX graph (onnxruntime): {chk}");
+    }
+
+    // End to end: image in, pick plan out, per backend.
+    println!(
+        "\nend-to-end frame (640x480 image{} in, pick plan out), median of {} runs:",
+        if cfg.input.mode.needs_depth() {
+            " + depth"
+        } else {
+            ""
+        },
+        a.runs
+    );
+    println!(
+        "| backend | preprocess ms | network ms | post-process + plan ms | total ms | preprocess + post share |"
+    );
+    println!("|---|---|---|---|---|---|");
+    let (rgb, depth) = test_frame(cfg.input.mode);
+    let mut backends = vec![("burn flex", Backend::Burn)];
+    if cfg!(feature = "ort") && ort.is_ok() {
+        backends.push(("ONNX Runtime", Backend::Ort { threads: a.threads }));
+    }
+    let target = cfg.classes.first().map(|c| Target::Class(c.clone()));
+    for (name, backend) in backends {
+        let predictor = Predictor::new(&net, Device::flex(), PostprocessConfig::default())
+            .with_backend(backend)?;
+        let mut pre = Vec::new();
+        let mut netw = Vec::new();
+        let mut post = Vec::new();
+        for i in 0..a.warmup + a.runs {
+            let (scene, t) = predictor.predict(&rgb, depth.as_ref())?;
+            let t0 = Instant::now();
+            if let Some(target) = &target {
+                let view = ConfidentView::new(&scene, crate::cmd::DEFAULT_MIN_SCORE)?;
+                let _ = view.plan("frame", target, None)?;
+            }
+            let plan = t0.elapsed();
+            if i >= a.warmup {
+                pre.push(t.preprocess);
+                netw.push(t.network);
+                post.push(t.postprocess + plan);
+            }
+        }
+        let (p, n, q) = (
+            Stats::of(&pre).median,
+            Stats::of(&netw).median,
+            Stats::of(&post).median,
+        );
+        let total = p + n + q;
+        println!(
+            "| {name} | {p:.1} | {n:.1} | {q:.1} | {total:.1} | {:.1} % |",
+            100.0 * (p + q) / total
+        );
+    }
+    if let Err(e) = &torch {
+        eprintln!("note: {e}");
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stats_median_of_even_and_odd_counts() {
+        let d = |ms: u64| Duration::from_millis(ms);
+        let s = Stats::of(&[d(3), d(1), d(2)]);
+        assert_eq!((s.median, s.min, s.max), (2.0, 1.0, 3.0));
+        assert_eq!(Stats::of(&[d(1), d(2), d(3), d(10)]).median, 2.5);
+    }
+
+    #[test]
+    fn the_embedded_twin_is_the_repository_script() {
+        let on_disk = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../benches/torch_twin.py"
+        ))
+        .unwrap();
+        assert_eq!(on_disk, TORCH_TWIN);
+        assert!(TORCH_TWIN.contains("def main"));
+    }
+}

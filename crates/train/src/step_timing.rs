@@ -1,0 +1,53 @@
+//! The time of one training step, for `mtgrasp bench`'s comparison with PyTorch.
+//!
+//! The step is forward, a surrogate loss (the sum over head outputs of the mean squared
+//! output: the same in `benches/torch_twin.py`, so both frameworks do the same work; the
+//! real loss's target assignment is data preparation and costs little beside the
+//! backward pass), backward, and an Adam update (lr 1e-3).
+
+use crate::TrainError;
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::TensorData;
+use mtgrasp_model::{Device, ModelConfig, MultiTaskNet, Tensor};
+use std::time::{Duration, Instant};
+
+/// Times `runs` training steps of a fresh network of `cfg` at batch `batch` and input side
+/// `size` (after `warmup` untimed steps) on burn's CPU backend (flex, eager) with autodiff.
+pub fn time_train_steps(
+    cfg: &ModelConfig,
+    batch: usize,
+    size: usize,
+    warmup: usize,
+    runs: usize,
+) -> Result<Vec<Duration>, TrainError> {
+    let device = Device::flex().autodiff();
+    device.seed(0);
+    let mut net = MultiTaskNet::new(cfg, &device)?;
+    let mut optim: ModuleOptimizer = AdamConfig::new().init();
+    let c = cfg.input.mode.channels();
+    let values: Vec<f32> = (0..batch * c * size * size)
+        .map(|i| ((i * 7919) % 1000) as f32 / 1000.0)
+        .collect();
+    let mut times = Vec::with_capacity(runs);
+    for i in 0..warmup + runs {
+        let t = Instant::now();
+        let x = Tensor::from_data(
+            TensorData::new(values.clone(), [batch, c, size, size]),
+            &device,
+        );
+        let out = net.forward(x)?;
+        let loss = out
+            .od
+            .iter()
+            .chain(&out.gd)
+            .map(|o| o.clone().powi_scalar(2).mean())
+            .reduce(|a, b| a + b)
+            .ok_or_else(|| TrainError::Run("the network has no outputs".into()))?;
+        let grads = GradientsParams::from_grads(loss.backward(), &net);
+        net = optim.step(1e-3, net, grads);
+        if i >= warmup {
+            times.push(t.elapsed());
+        }
+    }
+    Ok(times)
+}
