@@ -172,7 +172,7 @@ impl Backbone {
                 let mut x = x;
                 for (i, s) in n.stages.iter().enumerate() {
                     if i > 0 {
-                        x = n.pool.forward(x);
+                        x = max_pool(&n.pool, x);
                     }
                     for c in &s.convs {
                         x = c.forward(x);
@@ -187,6 +187,28 @@ impl Backbone {
         let s8 = outs.pop();
         features(s8, s16, s32)
     }
+}
+
+/// Darknet-19's 2x2 stride-2 max-pooling as a reshape and two maxima: the same values as
+/// burn's `max_pool2d` (the test below), 2.5 to 3 times faster on the flex backend
+/// (15-23 ms against 6-7 ms for `[1, 64, 160, 160]`, which made pooling 9 % of the
+/// Cornell network's forward pass). Other pooling shapes go to burn's kernel.
+pub fn max_pool(pool: &MaxPool2d, x: Tensor<4>) -> Tensor<4> {
+    let [b, c, h, w] = x.dims();
+    let plain = pool.kernel_size == [2, 2]
+        && pool.stride == [2, 2]
+        && pool.dilation == [1, 1]
+        && matches!(pool.padding, burn::nn::PaddingConfig2d::Valid)
+        && h % 2 == 0
+        && w % 2 == 0;
+    if !plain {
+        return pool.forward(x);
+    }
+    // NCHW memory read as [b c h/2, 2 (row in pair), w/2, 2 (column in pair)]
+    x.reshape([b * c * h / 2, 2, w / 2, 2])
+        .max_dim(3)
+        .max_dim(1)
+        .reshape([b, c, h / 2, w / 2])
 }
 
 fn features(
@@ -208,6 +230,22 @@ fn features(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn reshaped_max_pool_equals_burns() {
+        let dev = Device::flex();
+        dev.seed(1);
+        let pool = MaxPool2dConfig::new([2, 2]).init();
+        for dims in [[1, 3, 8, 8], [2, 5, 32, 64], [1, 1, 2, 2]] {
+            let x: Tensor<4> = Tensor::random(dims, burn::tensor::Distribution::Default, &dev);
+            let a = pool.forward(x.clone()).into_data();
+            let b = max_pool(&pool, x).into_data();
+            assert_eq!(a, b, "{dims:?}");
+        }
+        // odd sizes fall back to burn's kernel
+        let x: Tensor<4> = Tensor::ones([1, 1, 5, 4], &dev);
+        assert_eq!(max_pool(&pool, x).dims(), [1, 1, 2, 2]);
+    }
 
     /// burn's `num_params` counts every float tensor of the module: convolution weights
     /// and, per batch norm, gamma, beta, running mean and running variance.

@@ -93,3 +93,29 @@ pub fn conv_flops(
     }
     Ok(flops)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{ExportOptions, export};
+    use mtgrasp_model::{Device, InputMode, ModelConfig, MultiTaskNet};
+
+    #[test]
+    fn flops_scale_with_batch_and_area() {
+        let net = MultiTaskNet::new(
+            &ModelConfig::tiny_cornell(64, InputMode::Rgd),
+            &Device::flex(),
+        )
+        .unwrap();
+        let m = export(&net, &ExportOptions::default()).unwrap();
+        let f1 = conv_flops(&m, 1, 64, 64).unwrap();
+        assert!(f1 > 0.0);
+        assert_eq!(conv_flops(&m, 3, 64, 64).unwrap(), 3.0 * f1);
+        // every convolution keeps or halves the size exactly at multiples of 32
+        assert_eq!(conv_flops(&m, 1, 128, 128).unwrap(), 4.0 * f1);
+        // the first convolution alone: 3x3, 3 -> c channels over 64x64
+        let first = &m.graph.as_ref().unwrap().initializer[0];
+        let c = first.dims[0] as f64;
+        assert!(f1 > 2.0 * 9.0 * 3.0 * c * 64.0 * 64.0);
+    }
+}

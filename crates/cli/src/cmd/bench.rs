@@ -533,6 +533,38 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
             100.0 * (p + q) / total
         );
     }
+    // Where burn's time goes, batch 1.
+    let values: Vec<f32> = (0..c * size * size)
+        .map(|i| ((i * 7919) % 1000) as f32 / 1000.0)
+        .collect();
+    let x: Tensor<4> = Tensor::from_data(
+        burn::tensor::TensorData::new(values, [1, c, size, size]),
+        &Device::flex(),
+    );
+    let mut profile = super::bench_profile::Profile::default();
+    for i in 0..a.warmup + a.runs {
+        if i == a.warmup {
+            profile = super::bench_profile::Profile::default();
+        }
+        profile.run(&net, x.clone());
+    }
+    let total: f64 = profile.kinds.values().map(|(d, _)| d.as_secs_f64()).sum();
+    println!(
+        "\nburn flex, batch 1, layer by layer (mean of {} runs):",
+        a.runs
+    );
+    println!("| layer kind | layers | ms per forward | share |");
+    println!("|---|---|---|---|");
+    let mut kinds: Vec<_> = profile.kinds.iter().collect();
+    kinds.sort_by_key(|k| std::cmp::Reverse(k.1.0));
+    for (kind, (d, calls)) in kinds {
+        let ms = d.as_secs_f64() * 1e3 / a.runs as f64;
+        println!(
+            "| {kind} | {} | {ms:.1} | {:.1} % |",
+            calls / a.runs,
+            100.0 * d.as_secs_f64() / total
+        );
+    }
     if let Err(e) = &torch {
         eprintln!("note: {e}");
     }

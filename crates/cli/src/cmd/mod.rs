@@ -2,6 +2,7 @@
 //! code.
 
 pub mod bench;
+pub mod bench_profile;
 pub mod data;
 pub mod data_show;
 pub mod demo;

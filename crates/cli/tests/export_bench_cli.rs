@@ -1,0 +1,148 @@
+//! End-to-end tests of `mtgrasp export` and `mtgrasp bench`, and of `--backend ort` in a
+//! build without the feature.
+
+mod util;
+use util::mtgrasp;
+
+use mtgrasp_model::{Device, InputMode, ModelConfig, MultiTaskNet};
+use predicates::prelude::*;
+use std::path::{Path, PathBuf};
+
+fn tiny_cornell_weights(dir: &Path) -> PathBuf {
+    let p = dir.join("cornell.safetensors");
+    MultiTaskNet::new(
+        &ModelConfig::tiny_cornell(64, InputMode::Rgd),
+        &Device::flex(),
+    )
+    .unwrap()
+    .save(&p)
+    .unwrap();
+    p
+}
+
+#[test]
+fn export_writes_an_onnx_model_and_refuses_bad_outputs() {
+    let root = tempfile::tempdir().unwrap();
+    let w = tiny_cornell_weights(root.path());
+    let out = root.path().join("net.onnx");
+    mtgrasp()
+        .args(["export", "--weights"])
+        .arg(&w)
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("outputs gd_s32, gd_s16"));
+    let bytes = std::fs::read(&out).unwrap();
+    // ModelProto field 1 (ir_version, varint) = 8 comes first
+    assert_eq!(&bytes[..2], &[0x08, 0x08]);
+    assert!(bytes.len() > 10_000, "{} bytes", bytes.len());
+    // no temporary files left beside it
+    let names: Vec<_> = std::fs::read_dir(root.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names.len(), 2, "{names:?}");
+
+    mtgrasp()
+        .args(["export", "--weights"])
+        .arg(&w)
+        .arg("--out")
+        .arg(root.path())
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("is a folder"));
+    mtgrasp()
+        .args(["export", "--weights"])
+        .arg(&w)
+        .arg("--out")
+        .arg(&w)
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("the weights file itself"));
+    mtgrasp()
+        .args(["export", "--opset", "9", "--weights"])
+        .arg(&w)
+        .arg("--out")
+        .arg(root.path().join("old.onnx"))
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("opset 9 is not supported"));
+    assert!(!root.path().join("old.onnx").exists());
+}
+
+#[test]
+fn predict_with_ort_in_a_build_without_it_says_how_to_get_it() {
+    let root = tempfile::tempdir().unwrap();
+    let w = tiny_cornell_weights(root.path());
+    let img = util::fixture("cornell/pcd0177r.png");
+    let depth = util::fixture("cornell/pcd0177.txt");
+    let assert = mtgrasp()
+        .args(["predict", "--backend", "ort", "--weights"])
+        .arg(&w)
+        .arg("--image")
+        .arg(&img)
+        .arg("--depth")
+        .arg(&depth)
+        .arg("--out")
+        .arg(root.path().join("out"))
+        .assert()
+        .failure();
+    if cfg!(feature = "ort") {
+        return;
+    }
+    assert.stderr(predicate::str::contains("--features ort"));
+    mtgrasp()
+        .args(["predict", "--backend", "tensorrt", "--weights"])
+        .arg(&w)
+        .arg("--image")
+        .arg(&img)
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("use burn or ort"));
+}
+
+#[test]
+fn bench_prints_the_table_and_checks_its_flags() {
+    let root = tempfile::tempdir().unwrap();
+    let w = tiny_cornell_weights(root.path());
+    mtgrasp()
+        .args([
+            "bench",
+            "--batch",
+            "1,2",
+            "--runs",
+            "2",
+            "--warmup",
+            "0",
+            "--train-batch",
+            "1",
+            "--python",
+            "none",
+            "--config",
+        ])
+        .arg(&w)
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("| forward, burn flex | 1 |"))
+        .stdout(predicate::str::contains("| forward, burn flex | 2 |"))
+        .stdout(predicate::str::contains(
+            "| training step, burn flex (Adam) | 1 |",
+        ))
+        .stdout(predicate::str::contains("conv FLOPs per image"))
+        .stdout(predicate::str::contains("| burn flex |"))
+        .stdout(predicate::str::contains("n/a: skipped (--python none)"));
+    for (flag, value, message) in [
+        ("--batch", "0", "1..=64"),
+        ("--runs", "0", "1..=1000"),
+        ("--size", "100", "multiple of 32"),
+        ("--threads", "0", "1..=256"),
+    ] {
+        mtgrasp()
+            .args(["bench", "--python", "none", flag, value, "--config"])
+            .arg(&w)
+            .assert()
+            .failure()
+            .stderr(predicate::str::contains(message));
+    }
+}
