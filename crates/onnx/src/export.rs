@@ -122,7 +122,12 @@ pub fn export(net: &MultiTaskNet, opts: &ExportOptions) -> Result<ModelProto, On
             &format!("{prefix}.output"),
             Some(name),
         )?;
-        outputs.push(value_info(&y, 4));
+        let stride = if prefix.starts_with("od") {
+            scale_stride(outputs.len() + 1)
+        } else {
+            scale_stride(cfg.gd.scales[outputs.len() - net.od_heads.len()])
+        };
+        outputs.push(output_info(&y, head.output.weight.dims()[0], stride));
     }
     let graph = GraphProto {
         node: g.nodes,
@@ -272,25 +277,39 @@ fn value_info_input(channels: usize) -> ValueInfoProto {
     ];
     ValueInfoProto {
         name: INPUT_NAME.into(),
-        r#type: Some(tensor_type(Some(dims))),
+        r#type: Some(tensor_type(dims)),
         doc_string: "prepared image, NCHW; see metadata mtgrasp.input".into(),
     }
 }
 
-fn value_info(name: &str, _rank: usize) -> ValueInfoProto {
+/// An output `[batch, channels, height / stride, width / stride]`, the spatial sizes named
+/// after the input's.
+fn output_info(name: &str, channels: usize, stride: usize) -> ValueInfoProto {
+    let param = |p: String| Dimension {
+        dim_value: None,
+        dim_param: Some(p),
+    };
+    let dims = vec![
+        param("batch".into()),
+        Dimension {
+            dim_value: Some(channels as i64),
+            dim_param: None,
+        },
+        param(format!("height/{stride}")),
+        param(format!("width/{stride}")),
+    ];
     ValueInfoProto {
         name: name.into(),
-        // shape left to the runtime's inference (it depends on the dynamic input size)
-        r#type: Some(tensor_type(None)),
-        doc_string: String::new(),
+        r#type: Some(tensor_type(dims)),
+        doc_string: format!("raw head outputs at stride {stride}; see metadata mtgrasp.outputs"),
     }
 }
 
-fn tensor_type(dims: Option<Vec<Dimension>>) -> TypeProto {
+fn tensor_type(dims: Vec<Dimension>) -> TypeProto {
     TypeProto {
         tensor_type: Some(TypeProtoTensor {
             elem_type: DATA_TYPE_FLOAT,
-            shape: dims.map(|dim| TensorShapeProto { dim }),
+            shape: Some(TensorShapeProto { dim: dims }),
         }),
     }
 }
