@@ -89,7 +89,8 @@ impl Neck {
         outs
     }
 
-    fn upsample_x2(&self, x: Tensor<4>) -> Tensor<4> {
+    /// The x2 upsampling before concatenation, as configured (`neck.upsample`).
+    pub fn upsample_x2(&self, x: Tensor<4>) -> Tensor<4> {
         let [_, _, h, w] = x.dims();
         let options = match self.upsample {
             UpsampleMode::Bilinear => {

@@ -92,15 +92,16 @@ pub fn export(net: &MultiTaskNet, opts: &ExportOptions) -> Result<ModelProto, On
     let neck = g.neck(net, feats)?;
     let names = output_names(cfg);
     let mut outputs = Vec::new();
-    let mut heads: Vec<(&PredictionHead, &String)> = Vec::new();
+    // (head, its input, its module path, its stride), in output order
+    let mut heads: Vec<(&PredictionHead, &String, String, usize)> = Vec::new();
     for (i, head) in net.od_heads.iter().enumerate() {
-        heads.push((head, &neck[i]));
+        heads.push((head, &neck[i], format!("od_heads.{i}"), scale_stride(i + 1)));
     }
-    for (head, &s) in net.gd_heads.iter().zip(&cfg.gd.scales) {
+    for (j, (head, &s)) in net.gd_heads.iter().zip(&cfg.gd.scales).enumerate() {
         let f = neck
             .get(s - 1)
             .ok_or_else(|| OnnxError::Invalid(format!("GD scale {s} has no neck output")))?;
-        heads.push((head, f));
+        heads.push((head, f, format!("gd_heads.{j}"), scale_stride(s)));
     }
     if heads.len() != names.len() {
         return Err(OnnxError::Invalid(format!(
@@ -109,11 +110,7 @@ pub fn export(net: &MultiTaskNet, opts: &ExportOptions) -> Result<ModelProto, On
             names.len()
         )));
     }
-    let prefixes: Vec<String> = (0..net.od_heads.len())
-        .map(|i| format!("od_heads.{i}"))
-        .chain((0..net.gd_heads.len()).map(|i| format!("gd_heads.{i}")))
-        .collect();
-    for (((head, x), name), prefix) in heads.into_iter().zip(&names).zip(&prefixes) {
+    for ((head, x, prefix, stride), name) in heads.into_iter().zip(&names) {
         let f = g.conv_bn_leaky(x, &head.feature, &format!("{prefix}.feature"))?;
         let y = g.conv(
             &f,
@@ -122,11 +119,6 @@ pub fn export(net: &MultiTaskNet, opts: &ExportOptions) -> Result<ModelProto, On
             &format!("{prefix}.output"),
             Some(name),
         )?;
-        let stride = if prefix.starts_with("od") {
-            scale_stride(outputs.len() + 1)
-        } else {
-            scale_stride(cfg.gd.scales[outputs.len() - net.od_heads.len()])
-        };
         outputs.push(output_info(&y, head.output.weight.dims()[0], stride));
     }
     let graph = GraphProto {
@@ -350,10 +342,23 @@ fn string(name: &str, v: &str) -> AttributeProto {
     }
 }
 
-fn values(t: burn::Tensor<1>, what: &str) -> Result<Vec<f32>, OnnxError> {
+fn values<const D: usize>(t: burn::Tensor<D>, what: &str) -> Result<Vec<f32>, OnnxError> {
     t.into_data()
         .try_to_vec::<f32>()
         .map_err(|e| OnnxError::Invalid(format!("reading {what}: {e:?}")))
+}
+
+/// burn's padding as ONNX `pads`: burn's `Explicit` is (top, left, bottom, right), ONNX's
+/// (y begin, x begin, y end, x end), the same order. `Same` depends on the input size and is
+/// not exported (the network does not use it).
+fn onnx_pads(p: &PaddingConfig2d, name: &str) -> Result<[usize; 4], OnnxError> {
+    match *p {
+        PaddingConfig2d::Valid => Ok([0; 4]),
+        PaddingConfig2d::Explicit(t, l, b, r) => Ok([t, l, b, r]),
+        PaddingConfig2d::Same => Err(OnnxError::Invalid(format!(
+            "{name}: 'same' padding is not exported"
+        ))),
+    }
 }
 
 /// Nodes and initializers, with unique names.
@@ -410,12 +415,7 @@ impl Builder {
         }
         let dims = conv.weight.val().dims();
         let [cout, cin, kh, kw] = dims;
-        let w = conv
-            .weight
-            .val()
-            .into_data()
-            .try_to_vec::<f32>()
-            .map_err(|e| OnnxError::Invalid(format!("reading {name}.weight: {e:?}")))?;
+        let w = values(conv.weight.val(), &format!("{name}.weight"))?;
         let bias = match &conv.bias {
             Some(b) => values(b.val(), &format!("{name}.bias"))?
                 .into_iter()
@@ -438,16 +438,7 @@ impl Builder {
                 (w, b)
             }
         };
-        let pads = match conv.padding {
-            PaddingConfig2d::Valid => [0, 0, 0, 0],
-            // burn: (top, left, bottom, right); ONNX: (y begin, x begin, y end, x end)
-            PaddingConfig2d::Explicit(t, l, b, r) => [t, l, b, r],
-            PaddingConfig2d::Same => {
-                return Err(OnnxError::Invalid(format!(
-                    "{name}: 'same' padding is not exported"
-                )));
-            }
-        };
+        let pads = onnx_pads(&conv.padding, name)?;
         let wn = self.initializer(format!("{name}.weight"), &dims, &w);
         let bn_ = self.initializer(format!("{name}.bias"), &[cout], &b);
         let out = output.map_or_else(|| format!("{name}.out"), str::to_string);
@@ -538,15 +529,7 @@ impl Builder {
                 for (i, s) in n.stages.iter().enumerate() {
                     let sp = format!("{p}.stages.{i}");
                     if i > 0 {
-                        let pads = match n.pool.padding {
-                            PaddingConfig2d::Valid => [0; 4],
-                            PaddingConfig2d::Explicit(t, l, b, r) => [t, l, b, r],
-                            PaddingConfig2d::Same => {
-                                return Err(OnnxError::Invalid(
-                                    "'same' pooling is not exported".into(),
-                                ));
-                            }
-                        };
+                        let pads = onnx_pads(&n.pool.padding, &format!("{sp}.pool"))?;
                         x = self.node(
                             "MaxPool",
                             &[&x],

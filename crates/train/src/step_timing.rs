@@ -11,6 +11,14 @@ use burn::tensor::TensorData;
 use mtgrasp_model::{Device, ModelConfig, MultiTaskNet, Tensor};
 use std::time::{Duration, Instant};
 
+/// The benchmarks' input: `n` values in [0, 1), deterministic (no generator to seed, the
+/// same in every path that is timed).
+pub fn bench_values(n: usize) -> Vec<f32> {
+    (0..n)
+        .map(|i| ((i * 7919) % 1000) as f32 / 1000.0)
+        .collect()
+}
+
 /// Times `runs` training steps of a fresh network of `cfg` at batch `batch` and input side
 /// `size` (after `warmup` untimed steps) on burn's CPU backend (flex, eager) with autodiff.
 pub fn time_train_steps(
@@ -25,9 +33,7 @@ pub fn time_train_steps(
     let mut net = MultiTaskNet::new(cfg, &device)?;
     let mut optim: ModuleOptimizer = AdamConfig::new().init();
     let c = cfg.input.mode.channels();
-    let values: Vec<f32> = (0..batch * c * size * size)
-        .map(|i| ((i * 7919) % 1000) as f32 / 1000.0)
-        .collect();
+    let values = bench_values(batch * c * size * size);
     let mut times = Vec::with_capacity(runs);
     for i in 0..warmup + runs {
         let t = Instant::now();

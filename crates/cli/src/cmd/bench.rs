@@ -10,6 +10,7 @@ use mtgrasp_infer::weights::resolve_weights;
 use mtgrasp_infer::{Backend, Predictor};
 use mtgrasp_model::{Device, InputMode, ModelConfig, MultiTaskNet, Tensor};
 use mtgrasp_scene::{ConfidentView, PostprocessConfig, Target};
+use mtgrasp_train::step_timing::bench_values;
 use std::path::Path;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -256,14 +257,6 @@ fn run_torch_twin(
     }
 }
 
-#[cfg(feature = "ort")]
-fn ort_network(
-    net: &MultiTaskNet,
-    threads: Option<usize>,
-) -> Result<mtgrasp_onnx::runtime::OrtNetwork, String> {
-    mtgrasp_onnx::runtime::OrtNetwork::new(net, threads).map_err(|e| e.to_string())
-}
-
 /// A frame like a robot's: a 640x480 image of noise and, for depth inputs, a flat table
 /// 0.7 m away with a bump.
 fn test_frame(
@@ -322,56 +315,39 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
         a.runs,
         a.warmup
     );
-    eprintln!("timing burn (flex) ...");
     let burn_gflops = burn_sgemm_gflops();
+    #[cfg(feature = "ort")]
+    let ort = mtgrasp_onnx::runtime::OrtNetwork::new(&net, a.threads).map_err(|e| e.to_string());
+    #[cfg(not(feature = "ort"))]
+    let ort: Result<(), String> = Err("not built (cargo build --release --features ort)".into());
+    // burn and ONNX Runtime on the same input, batch by batch
     let mut burn_fwd = Vec::new();
+    let mut ort_fwd: Vec<Result<Stats, String>> = Vec::new();
     for &b in &a.batch {
-        let values: Vec<f32> = (0..b * c * size * size)
-            .map(|i| ((i * 7919) % 1000) as f32 / 1000.0)
-            .collect();
+        eprintln!("timing burn (flex) and ONNX Runtime at batch {b} ...");
+        let values = bench_values(b * c * size * size);
         let x: Tensor<4> = Tensor::from_data(
-            burn::tensor::TensorData::new(values, [b, c, size, size]),
+            burn::tensor::TensorData::new(values.clone(), [b, c, size, size]),
             &Device::flex(),
         );
-        let s = time_runs(a.warmup, a.runs, || {
+        burn_fwd.push(time_runs(a.warmup, a.runs, || {
             let out = net.forward(x.clone())?;
             for t in out.od.into_iter().chain(out.gd) {
                 let _ = t.into_data();
             }
             Ok(())
-        })?;
-        burn_fwd.push(s);
-    }
-
-    #[cfg(feature = "ort")]
-    let ort: Result<mtgrasp_onnx::runtime::OrtNetwork, String> = {
-        eprintln!("timing ONNX Runtime ...");
-        ort_network(&net, a.threads)
-    };
-    #[cfg(not(feature = "ort"))]
-    let ort: Result<(), String> = Err("not built (cargo build --release --features ort)".into());
-    let mut ort_fwd: Vec<Result<Stats, String>> = Vec::new();
-    for &b in &a.batch {
+        })?);
         #[cfg(feature = "ort")]
-        let r = match &ort {
-            Ok(session) => {
-                let values: Vec<f32> = (0..b * c * size * size)
-                    .map(|i| ((i * 7919) % 1000) as f32 / 1000.0)
-                    .collect();
-                time_runs(a.warmup, a.runs, || {
-                    session.run(values.clone(), [b, c, size, size])?;
-                    Ok(())
-                })
-                .map_err(|e| e.to_string())
-            }
+        ort_fwd.push(match &ort {
+            Ok(session) => time_runs(a.warmup, a.runs, || {
+                session.run(values.clone(), [b, c, size, size])?;
+                Ok(())
+            })
+            .map_err(|e| e.to_string()),
             Err(e) => Err(e.clone()),
-        };
+        });
         #[cfg(not(feature = "ort"))]
-        let r = {
-            let _ = b;
-            ort.clone().map(|()| unreachable!())
-        };
-        ort_fwd.push(r);
+        ort_fwd.push(Err(ort.clone().unwrap_err()));
     }
 
     eprintln!("timing PyTorch (benches/torch_twin.py) ...");
@@ -534,9 +510,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
         );
     }
     // Where burn's time goes, batch 1.
-    let values: Vec<f32> = (0..c * size * size)
-        .map(|i| ((i * 7919) % 1000) as f32 / 1000.0)
-        .collect();
+    let values = bench_values(c * size * size);
     let x: Tensor<4> = Tensor::from_data(
         burn::tensor::TensorData::new(values, [1, c, size, size]),
         &Device::flex(),

@@ -78,22 +78,7 @@ impl Profile {
                 lateral[0].clone()
             } else {
                 let y = self.conv_bn_leaky(feats[i - 1].clone(), &net.neck.laterals[i - 1]);
-                let [_, _, h, w] = y.dims();
-                let mode = match net.neck.upsample {
-                    mtgrasp_model::UpsampleMode::Bilinear => {
-                        burn::tensor::ops::InterpolateMode::Bilinear
-                    }
-                    mtgrasp_model::UpsampleMode::Nearest => {
-                        burn::tensor::ops::InterpolateMode::Nearest
-                    }
-                };
-                let up = self.time("upsample x2", || {
-                    burn::tensor::module::interpolate(
-                        y,
-                        burn::tensor::ops::InterpolateOptions::new(mode)
-                            .with_output_size([2 * h, 2 * w]),
-                    )
-                });
+                let up = self.time("upsample x2", || net.neck.upsample_x2(y));
                 let l = lateral[i].clone();
                 self.time("concat", || Tensor::cat(vec![up, l], 1))
             };
