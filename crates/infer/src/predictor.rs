@@ -217,7 +217,8 @@ impl Predictor {
     }
 
     /// Predicts one image of any size with the transform the configuration prescribes at
-    /// prediction time (letterbox, or the centred Cornell crop), outputs mapped back to
+    /// prediction time (letterbox, or the Cornell crop centred on the object found above
+    /// the table in `depth`, else on the image: `InputTransform::for_frame`), outputs mapped back to
     /// the image's pixels. `depth` is required when the input mode uses it, and must have
     /// the image's size.
     pub fn predict(
@@ -227,8 +228,7 @@ impl Predictor {
     ) -> Result<(Scene, Timings), InferError> {
         let cfg = self.net.config();
         let t0 = Instant::now();
-        let (w, h) = rgb.dimensions();
-        let transform = InputTransform::for_image(w, h, cfg);
+        let transform = InputTransform::for_frame(rgb, depth, cfg);
         let input = prepare_chw(rgb, depth, &transform, cfg)?;
         let preprocess = t0.elapsed();
         let (mut scenes, network, post) = self.run_prepared(&[input], &[transform])?;
@@ -251,13 +251,6 @@ mod tests {
     use super::*;
     use mtgrasp_model::InputMode;
 
-    #[cfg(feature = "ort")]
-    fn frame() -> RgbImage {
-        RgbImage::from_fn(200, 150, |x, y| {
-            image::Rgb([(x % 256) as u8, (y % 256) as u8, 90])
-        })
-    }
-
     #[test]
     fn ort_without_the_feature_or_library_is_a_clear_error() {
         let dev = Device::flex();
@@ -265,7 +258,7 @@ mod tests {
         let p = Predictor::new(&net, dev, PostprocessConfig::default());
         assert_eq!(p.backend(), "burn");
         if cfg!(feature = "ort") {
-            return; // the feature's test below runs it for real
+            return; // tests/ort_backend.rs runs it for real
         }
         let e = p
             .with_backend(Backend::Ort { threads: None })
@@ -279,57 +272,5 @@ mod tests {
                 .unwrap_err()
                 .contains("burn or ort")
         );
-    }
-
-    /// The same scene from both backends: every object and grasp, scores to 1e-4.
-    #[cfg(feature = "ort")]
-    #[test]
-    fn ort_and_burn_predict_the_same_scene() {
-        if mtgrasp_testutil::external_tool(
-            "ORT_DYLIB_PATH",
-            &["libonnxruntime.so"],
-            "pip install onnxruntime, then set ORT_DYLIB_PATH to its capi/libonnxruntime.so*",
-        )
-        .is_none()
-        {
-            return;
-        }
-        let dev = Device::flex();
-        dev.seed(3);
-        let cfg = ModelConfig::tiny_vmrd(64, &["a", "b"]);
-        let net = MultiTaskNet::new(&cfg, &dev).unwrap();
-        let rgb = frame();
-        // a fresh network scores about the prior (0.01): keep everything above 0.001
-        let post = PostprocessConfig {
-            object_score_threshold: 0.001,
-            grasp_score_threshold: 0.001,
-            ..PostprocessConfig::default()
-        };
-        let burn = Predictor::new(&net, dev.clone(), post.clone());
-        let ort = Predictor::new(&net, dev, post)
-            .with_backend(Backend::Ort { threads: Some(1) })
-            .unwrap();
-        assert_eq!(ort.backend(), "ort");
-        let (a, _) = burn.predict(&rgb, None).unwrap();
-        let (b, _) = ort.predict(&rgb, None).unwrap();
-        assert_eq!(a.objects.len(), b.objects.len());
-        assert_eq!(a.grasps.len(), b.grasps.len());
-        assert!(!a.grasps.is_empty());
-        for (x, y) in a.grasps.iter().zip(&b.grasps) {
-            assert!(
-                (x.score - y.score).abs() < 1e-4,
-                "{} vs {}",
-                x.score,
-                y.score
-            );
-        }
-        for (x, y) in a.objects.iter().zip(&b.objects) {
-            assert!(
-                (x.score - y.score).abs() < 1e-4,
-                "{} vs {}",
-                x.score,
-                y.score
-            );
-        }
     }
 }

@@ -103,6 +103,19 @@ impl InputTransform {
             let c = b.centre();
             (c.x, c.y)
         };
+        Self::crop_around(width, height, (cx, cy), crop_size, input_size)
+    }
+
+    /// A `crop_size` square centred on `centre` (image pixels), moved inside the image
+    /// where the image is large enough, then scaled to `input_size`.
+    pub fn crop_around(
+        width: u32,
+        height: u32,
+        centre: (f64, f64),
+        crop_size: u32,
+        input_size: usize,
+    ) -> Self {
+        let (cx, cy) = centre;
         let place = |c: f64, extent: u32| {
             let half = crop_size as f64 / 2.0;
             let x0 = (c - half).round();
@@ -131,6 +144,25 @@ impl InputTransform {
             ResizeMode::Crop { crop_size } => {
                 Self::cornell_crop(width, height, crop_size, cfg.input.size, &[])
             }
+        }
+    }
+
+    /// [`InputTransform::for_image`] for a frame (`rgb`, with its depth image if there is
+    /// one): a Cornell crop is centred on the object found on the table
+    /// ([`crate::foreground::find_foreground`]), as training centres it on the labelled
+    /// grasps; without depth, or when nothing is found, on the image centre.
+    pub fn for_frame(rgb: &RgbImage, depth: Option<&DepthImage>, cfg: &ModelConfig) -> Self {
+        let (width, height) = rgb.dimensions();
+        match (cfg.input.resize, depth) {
+            (ResizeMode::Crop { crop_size }, Some(d)) => {
+                match crate::foreground::find_foreground(rgb, d) {
+                    Some(f) => {
+                        Self::crop_around(width, height, f.centre(), crop_size, cfg.input.size)
+                    }
+                    None => Self::for_image(width, height, cfg),
+                }
+            }
+            _ => Self::for_image(width, height, cfg),
         }
     }
 

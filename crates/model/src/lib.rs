@@ -78,12 +78,15 @@ pub mod config;
 pub mod decode;
 mod device;
 mod error;
+pub mod foreground;
 pub mod input;
 pub mod labels;
 pub mod layout;
 pub mod loss;
 pub mod net;
 pub mod targets;
+#[cfg(feature = "testing")]
+pub mod testing;
 pub mod weights;
 
 pub use backbone::{Backbone, BackboneFeatures};
@@ -95,7 +98,7 @@ pub use config::{
     ModelConfig, NeckConfig, OdHeadConfig, ResizeMode, UpsampleMode,
 };
 pub use decode::{Detections, decode};
-pub use device::device_from_name;
+pub use device::{WgpuAdapter, device_from_name};
 pub use error::ModelError;
 pub use input::{InputTransform, colour_image, prepare_chw, prepare_input, stack_inputs};
 pub use labels::{GraspLabel, Labels, ObjectLabel};

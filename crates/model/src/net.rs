@@ -91,15 +91,41 @@ impl Neck {
 
     /// The x2 upsampling before concatenation, as configured (`neck.upsample`).
     pub fn upsample_x2(&self, x: Tensor<4>) -> Tensor<4> {
-        let [_, _, h, w] = x.dims();
-        let options = match self.upsample {
-            UpsampleMode::Bilinear => {
-                InterpolateOptions::new(InterpolateMode::Bilinear).with_align_corners(false)
+        match self.upsample {
+            UpsampleMode::Bilinear => bilinear_x2_along(bilinear_x2_along(x, 3), 2),
+            UpsampleMode::Nearest => {
+                let [_, _, h, w] = x.dims();
+                let options = InterpolateOptions::new(InterpolateMode::Nearest);
+                interpolate(x, options.with_output_size([2 * h, 2 * w]))
             }
-            UpsampleMode::Nearest => InterpolateOptions::new(InterpolateMode::Nearest),
-        };
-        interpolate(x, options.with_output_size([2 * h, 2 * w]))
+        }
     }
+}
+
+/// Bilinear x2 upsampling along dimension `axis` (2: height, 3: width) with half-pixel
+/// centres (`align_corners = false`, edges clamped: PyTorch's, burn's and ONNX Resize
+/// `linear` / `half_pixel`). Output sample `2i` is `0.75 x[i] + 0.25 x[i-1]`, sample
+/// `2i+1` is `0.75 x[i] + 0.25 x[i+1]`, with `x[-1] = x[0]` and `x[n] = x[n-1]`.
+///
+/// Written with slices, sums and a reshape instead of burn's `interpolate`, because the
+/// GPU backends (cubecl: wgpu, cuda) have no backward pass of bilinear interpolation; this
+/// trains on every backend and gives the same values (`tests::bilinear_matches_interpolate`).
+fn bilinear_x2_along(x: Tensor<4>, axis: usize) -> Tensor<4> {
+    let dims = x.dims();
+    let n = dims[axis];
+    if n == 1 {
+        return Tensor::cat(vec![x.clone(), x], axis);
+    }
+    let first = x.clone().narrow(axis, 0, 1);
+    let last = x.clone().narrow(axis, n - 1, 1);
+    let prev = Tensor::cat(vec![first, x.clone().narrow(axis, 0, n - 1)], axis);
+    let next = Tensor::cat(vec![x.clone().narrow(axis, 1, n - 1), last], axis);
+    let even = x.clone().mul_scalar(0.75) + prev.mul_scalar(0.25);
+    let odd = x.mul_scalar(0.75) + next.mul_scalar(0.25);
+    // [.., n, ..] twice -> [.., n, 2, ..] -> [.., 2n, ..]: even and odd interleaved
+    let mut out = dims;
+    out[axis] = 2 * n;
+    Tensor::stack::<5>(vec![even, odd], axis + 1).reshape(out)
 }
 
 /// Raw network outputs (logits and offsets), one tensor per prediction scale.
@@ -254,6 +280,31 @@ mod tests {
             out.od.iter().map(|t| t.dims()).collect(),
             out.gd.iter().map(|t| t.dims()).collect(),
         )
+    }
+
+    #[test]
+    fn bilinear_matches_interpolate() {
+        let dev = Device::flex();
+        for (h, w) in [(1, 1), (1, 3), (2, 2), (3, 5), (7, 4)] {
+            let n = 2 * 3 * h * w;
+            let v: Vec<f32> = (0..n)
+                .map(|i| ((i * 37) % 101) as f32 / 10.0 - 5.0)
+                .collect();
+            let x = Tensor::<4>::from_data(TensorData::new(v, [2, 3, h, w]), &dev);
+            let options = InterpolateOptions::new(InterpolateMode::Bilinear)
+                .with_align_corners(false)
+                .with_output_size([2 * h, 2 * w]);
+            let want = interpolate(x.clone(), options)
+                .into_data()
+                .try_to_vec::<f32>()
+                .unwrap();
+            let got = bilinear_x2_along(bilinear_x2_along(x, 3), 2);
+            assert_eq!(got.dims(), [2, 3, 2 * h, 2 * w]);
+            let got = got.into_data().try_to_vec::<f32>().unwrap();
+            for (a, b) in got.iter().zip(&want) {
+                assert!((a - b).abs() <= 1e-5, "{h}x{w}: {a} vs {b}");
+            }
+        }
     }
 
     #[test]

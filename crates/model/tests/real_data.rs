@@ -112,3 +112,65 @@ fn vmrd_photos_of_any_size_are_letterboxed_and_mapped_back() {
         }
     }
 }
+
+/// On the real Cornell sample, the crop centred on the object found above the table
+/// (what `predict` uses, knowing no labels) lands where the crop centred on the labelled
+/// grasps (what training and `train-cv` use) lands, and holds the labelled grasps.
+#[test]
+fn cornell_foreground_crop_agrees_with_the_labelled_crop() {
+    let Some(cornell) = mtgrasp_testutil::real_data("cornell") else {
+        return;
+    };
+    let ds = Dataset::load_as(cornell, DatasetFormat::Cornell).unwrap();
+    let cfg = ModelConfig::cornell_paper();
+    let mut offsets = Vec::new();
+    let mut offsets_centred = Vec::new();
+    let mut grasps_inside = (0usize, 0usize);
+    let mut inside_centred = 0usize;
+    for sample in &ds.samples {
+        let rgb = load_rgb(&sample.image_path).unwrap();
+        let depth = load_depth(sample.depth_path.as_ref().unwrap()).unwrap();
+        let positives: Vec<_> = sample
+            .positive_grasps()
+            .filter_map(|g| g.rect().ok())
+            .collect();
+        let (w, h) = rgb.dimensions();
+        let labelled = InputTransform::for_labelled_image(w, h, &positives, &cfg);
+        let found = InputTransform::for_frame(&rgb, Some(&depth), &cfg);
+        let origin = |t: &InputTransform| t.to_image(Point::new(0.0, 0.0));
+        let (a, b) = (origin(&labelled), origin(&found));
+        offsets.push(((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt());
+        let c = origin(&InputTransform::for_image(w, h, &cfg));
+        offsets_centred.push(((a.x - c.x).powi(2) + (a.y - c.y).powi(2)).sqrt());
+        let centred = InputTransform::for_image(w, h, &cfg);
+        let inside = |t: &InputTransform, g: &mtgrasp_geometry::GraspRect| {
+            let p = t.to_net(Point::new(g.cx, g.cy));
+            (0.0..320.0).contains(&p.x) && (0.0..320.0).contains(&p.y)
+        };
+        for g in &positives {
+            grasps_inside.1 += 1;
+            grasps_inside.0 += usize::from(inside(&found, g));
+            inside_centred += usize::from(inside(&centred, g));
+        }
+    }
+    offsets.sort_by(f64::total_cmp);
+    offsets_centred.sort_by(f64::total_cmp);
+    let n = offsets.len();
+    let median = offsets[n / 2];
+    let p90 = offsets[(n * 9) / 10];
+    let within_30 = offsets.iter().filter(|d| **d <= 30.0).count();
+    eprintln!(
+        "{n} images: crop offset from the labelled crop median {median:.1} px, 90th percentile \
+         {p90:.1} px, max {:.1} px, {within_30} within 30 px; {} of {} positive grasp centres \
+         inside the found crop; the image-centred crop: median offset {:.1} px, 90th \
+         percentile {:.1} px, {inside_centred} grasp centres inside",
+        offsets[n - 1],
+        grasps_inside.0,
+        grasps_inside.1,
+        offsets_centred[n / 2],
+        offsets_centred[(n * 9) / 10],
+    );
+    assert!(median <= 20.0, "median offset {median}");
+    assert!(within_30 * 10 >= n * 8, "{within_30} of {n} within 30 px");
+    assert!(grasps_inside.0 * 100 >= grasps_inside.1 * 98);
+}

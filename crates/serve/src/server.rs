@@ -697,7 +697,7 @@ fn prepare(p: &Parsed, cfg: &ModelConfig, limits: &Limits) -> Result<Prepared, A
         (d, true) => d.as_ref(),
         (_, false) => None,
     };
-    let transform = InputTransform::for_image(width, height, cfg);
+    let transform = InputTransform::for_frame(&rgb, depth.as_ref(), cfg);
     let input = prepare_chw(&rgb, net_depth, &transform, cfg)
         .map_err(|e| ApiError::field("image", e.to_string()))?;
     Ok(Prepared {

@@ -306,7 +306,8 @@ pub struct LoopConfig {
     /// Also save the `last` checkpoint every this many optimiser steps within an epoch;
     /// 0 (default) saves at the end of each epoch only.
     pub checkpoint_every_steps: u64,
-    /// burn backend: `flex` (CPU, default), `cuda`, `cuda:N`, `wgpu`.
+    /// burn backend: `flex` (CPU, default), `cuda`, `cuda:N`, `wgpu`, `wgpu:N`, `wgpu:cpu`
+    /// (`mtgrasp_model::device_from_name`).
     pub device: String,
     /// Output folder (checkpoints, `metrics.csv`, `curves.png`, `config.toml`).
     pub out: PathBuf,

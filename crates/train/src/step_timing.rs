@@ -20,15 +20,18 @@ pub fn bench_values(n: usize) -> Vec<f32> {
 }
 
 /// Times `runs` training steps of a fresh network of `cfg` at batch `batch` and input side
-/// `size` (after `warmup` untimed steps) on burn's CPU backend (flex, eager) with autodiff.
+/// `size` (after `warmup` untimed steps) on `device` (flex: burn's CPU backend, eager) with
+/// autodiff. Each step ends with a device synchronisation, so that a GPU backend's queued
+/// work is inside the step's time.
 pub fn time_train_steps(
+    device: &Device,
     cfg: &ModelConfig,
     batch: usize,
     size: usize,
     warmup: usize,
     runs: usize,
 ) -> Result<Vec<Duration>, TrainError> {
-    let device = Device::flex().autodiff();
+    let device = device.clone().autodiff();
     device.seed(0);
     let mut net = MultiTaskNet::new(cfg, &device)?;
     let mut optim: ModuleOptimizer = AdamConfig::new().init();
@@ -51,6 +54,9 @@ pub fn time_train_steps(
             .ok_or_else(|| TrainError::Run("the network has no outputs".into()))?;
         let grads = GradientsParams::from_grads(loss.backward(), &net);
         net = optim.step(1e-3, net, grads);
+        device
+            .sync()
+            .map_err(|e| TrainError::Run(format!("the device failed: {e:?}")))?;
         if i >= warmup {
             times.push(t.elapsed());
         }

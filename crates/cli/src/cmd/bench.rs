@@ -49,6 +49,10 @@ pub struct BenchArgs {
     /// missing); `none` skips it.
     #[arg(long, default_value = "python3")]
     pub python: String,
+    /// burn's device for its rows: `flex` (CPU), or a GPU of a GPU build (`wgpu`,
+    /// `wgpu:N`, `cuda:N`, see `predict --device`); ONNX Runtime and PyTorch run on the CPU.
+    #[arg(long, default_value = "flex")]
+    pub device: String,
 }
 
 /// Median, min and max of some runs, milliseconds.
@@ -170,12 +174,11 @@ fn describe(cfg: &ModelConfig) -> String {
     )
 }
 
-/// float32 GEMM rate of burn's CPU backend, GFLOP/s (median of 5 products of 1024x1024).
-fn burn_sgemm_gflops() -> f64 {
-    let dev = Device::flex();
+/// float32 GEMM rate of burn on `dev`, GFLOP/s (median of 5 products of 1024x1024).
+fn burn_sgemm_gflops(dev: &Device) -> f64 {
     let n = 1024;
-    let a: Tensor<2> = Tensor::ones([n, n], &dev);
-    let b: Tensor<2> = Tensor::ones([n, n], &dev);
+    let a: Tensor<2> = Tensor::ones([n, n], dev);
+    let b: Tensor<2> = Tensor::ones([n, n], dev);
     let mut times = Vec::new();
     for i in 0..7 {
         let t = Instant::now();
@@ -308,6 +311,14 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
     let model = mtgrasp_onnx::export(&net, &mtgrasp_onnx::ExportOptions::default())?;
     std::fs::write(&onnx, mtgrasp_onnx::to_bytes(&model)).context("writing the ONNX file")?;
     let flops_per_image = mtgrasp_onnx::conv_flops(&model, 1, size, size)?;
+    // burn's rows run on --device: the same weights, read from the file.
+    let device = mtgrasp_model::device_from_name(&a.device).context("--device")?;
+    let burn = format!("burn {}", a.device.trim().to_ascii_lowercase());
+    let burn_net = if matches!(burn.as_str(), "burn flex" | "burn cpu") {
+        net.clone()
+    } else {
+        MultiTaskNet::load(&weights, &device)?
+    };
 
     println!(
         "mtgrasp bench: {origin}: {}, {size} px; {threads} thread(s); median of {} runs after {} warm-up",
@@ -315,7 +326,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
         a.runs,
         a.warmup
     );
-    let burn_gflops = burn_sgemm_gflops();
+    let burn_gflops = burn_sgemm_gflops(&device);
     #[cfg(feature = "ort")]
     let ort = mtgrasp_onnx::runtime::OrtNetwork::new(&net, a.threads).map_err(|e| e.to_string());
     #[cfg(not(feature = "ort"))]
@@ -324,14 +335,14 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
     let mut burn_fwd = Vec::new();
     let mut ort_fwd: Vec<Result<Stats, String>> = Vec::new();
     for &b in &a.batch {
-        eprintln!("timing burn (flex) and ONNX Runtime at batch {b} ...");
+        eprintln!("timing {burn} and ONNX Runtime at batch {b} ...");
         let values = bench_values(b * c * size * size);
         let x: Tensor<4> = Tensor::from_data(
             burn::tensor::TensorData::new(values.clone(), [b, c, size, size]),
-            &Device::flex(),
+            &device,
         );
         burn_fwd.push(time_runs(a.warmup, a.runs, || {
-            let out = net.forward(x.clone())?;
+            let out = burn_net.forward(x.clone())?;
             for t in out.od.into_iter().chain(out.gd) {
                 let _ = t.into_data();
             }
@@ -362,8 +373,9 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
     let gemm_rate = burn_gflops.max(torch_gflops.unwrap_or(0.0));
 
     let burn_train = if a.train_batch > 0 {
-        eprintln!("timing a burn training step ...");
+        eprintln!("timing a {burn} training step ...");
         let times = mtgrasp_train::step_timing::time_train_steps(
+            &device,
             &cfg,
             a.train_batch,
             size,
@@ -380,7 +392,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
         .and_then(|v| Stats::from_json(&v["train_step_ms"]));
 
     println!(
-        "conv FLOPs per image: {:.2} GFLOP; SGEMM rate: burn {burn_gflops:.1} GFLOP/s, PyTorch {}; GEMM floor at {gemm_rate:.1} GFLOP/s",
+        "conv FLOPs per image: {:.2} GFLOP; SGEMM rate: {burn} {burn_gflops:.1} GFLOP/s, PyTorch (CPU) {}; GEMM floor at {gemm_rate:.1} GFLOP/s",
         flops_per_image / 1e9,
         torch_gflops.map_or("n/a".to_string(), |g| format!("{g:.1} GFLOP/s"))
     );
@@ -413,7 +425,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
     for (i, &b) in a.batch.iter().enumerate() {
         let floor = Some(flops_per_image * b as f64 / (gemm_rate * 1e9) * 1e3);
         let t = torch_fwd(b);
-        row("forward, burn flex", b, Ok(burn_fwd[i]), t, floor);
+        row(&format!("forward, {burn}"), b, Ok(burn_fwd[i]), t, floor);
         row("forward, ONNX Runtime", b, ort_fwd[i].clone(), t, floor);
         row(
             "forward, PyTorch eager",
@@ -432,7 +444,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
     if let Some(bt) = burn_train {
         let tb = a.train_batch;
         row(
-            "training step, burn flex (Adam)",
+            &format!("training step, {burn} (Adam)"),
             tb,
             Ok(bt),
             torch_train,
@@ -473,14 +485,20 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
     );
     println!("|---|---|---|---|---|---|");
     let (rgb, depth) = test_frame(cfg.input.mode);
-    let mut backends = vec![("burn flex", Backend::Burn)];
+    let mut backends = vec![(burn.as_str(), Backend::Burn, &burn_net, device.clone())];
     if cfg!(feature = "ort") && ort.is_ok() {
-        backends.push(("ONNX Runtime", Backend::Ort { threads: a.threads }));
+        let threads = a.threads;
+        backends.push((
+            "ONNX Runtime",
+            Backend::Ort { threads },
+            &net,
+            Device::flex(),
+        ));
     }
     let target = cfg.classes.first().map(|c| Target::Class(c.clone()));
-    for (name, backend) in backends {
-        let predictor = Predictor::new(&net, Device::flex(), PostprocessConfig::default())
-            .with_backend(backend)?;
+    for (name, backend, on, dev) in backends {
+        let predictor =
+            Predictor::new(on, dev, PostprocessConfig::default()).with_backend(backend)?;
         let mut pre = Vec::new();
         let mut netw = Vec::new();
         let mut post = Vec::new();
@@ -513,18 +531,18 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
     let values = bench_values(c * size * size);
     let x: Tensor<4> = Tensor::from_data(
         burn::tensor::TensorData::new(values, [1, c, size, size]),
-        &Device::flex(),
+        &device,
     );
     let mut profile = super::bench_profile::Profile::default();
     for i in 0..a.warmup + a.runs {
         if i == a.warmup {
             profile = super::bench_profile::Profile::default();
         }
-        profile.run(&net, x.clone());
+        profile.run(&burn_net, x.clone());
     }
     let total: f64 = profile.kinds.values().map(|(d, _)| d.as_secs_f64()).sum();
     println!(
-        "\nburn flex, batch 1, layer by layer (mean of {} runs):",
+        "\n{burn}, batch 1, layer by layer (mean of {} runs):",
         a.runs
     );
     println!("| layer kind | layers | ms per forward | share |");

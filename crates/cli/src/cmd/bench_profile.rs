@@ -1,6 +1,8 @@
 //! Where burn's forward pass spends its time, by layer kind: the network's layers run one
 //! by one in the order of `MultiTaskNet::forward`, each operation timed on its own
-//! (burn's CPU backend is eager, so an operation's time ends when it returns).
+//! (burn's CPU backend is eager, so an operation's time ends when it returns; on a GPU
+//! backend each operation is followed by a device synchronisation, which adds its own
+//! latency to every layer).
 
 use mtgrasp_model::{Backbone, ConvBnLeaky, MultiTaskNet, Tensor};
 use std::collections::BTreeMap;
@@ -14,9 +16,10 @@ pub struct Profile {
 }
 
 impl Profile {
-    fn time<T>(&mut self, kind: &str, f: impl FnOnce() -> T) -> T {
+    fn time(&mut self, kind: &str, f: impl FnOnce() -> Tensor<4>) -> Tensor<4> {
         let t = Instant::now();
         let out = f();
+        let _ = out.device().sync();
         let e = self.kinds.entry(kind.to_string()).or_default();
         e.0 += t.elapsed();
         e.1 += 1;

@@ -53,7 +53,8 @@ pub struct DemoArgs {
     /// another object in the test scenes.
     #[arg(long)]
     pub target: Option<String>,
-    /// burn backend: flex (CPU), cuda, wgpu.
+    /// burn backend: flex (CPU), or in a GPU build cuda, cuda:N, wgpu,
+    /// wgpu:N, wgpu:cpu (README, section GPU).
     #[arg(long, default_value = "flex")]
     pub device: String,
 }

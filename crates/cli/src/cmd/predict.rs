@@ -29,7 +29,8 @@ pub struct PredictArgs {
     /// Output folder: `predictions.jsonl`, one annotated `ID.png` per image.
     #[arg(long, value_name = "DIR", default_value = "predict-out")]
     pub out: PathBuf,
-    /// burn backend: flex (CPU), cuda, cuda:N, wgpu.
+    /// burn backend: flex (CPU), or in a GPU build cuda, cuda:N, wgpu,
+    /// wgpu:N, wgpu:cpu (README, section GPU).
     #[arg(long, default_value = "flex")]
     pub device: String,
     /// Forward-pass engine: burn (on --device) or ort (ONNX Runtime on the CPU: needs the

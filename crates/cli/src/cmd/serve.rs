@@ -18,7 +18,8 @@ pub struct ServeArgs {
     /// Address to listen on (loopback by default; port 0 picks a free port, printed).
     #[arg(long, default_value = "127.0.0.1:8080")]
     pub addr: SocketAddr,
-    /// burn backend: flex (CPU), cuda, cuda:N, wgpu.
+    /// burn backend: flex (CPU), or in a GPU build cuda, cuda:N, wgpu,
+    /// wgpu:N, wgpu:cpu (README, section GPU).
     #[arg(long, default_value = "flex")]
     pub device: String,
     /// Forward-pass engine: burn (on --device) or ort (ONNX Runtime on the CPU: needs the

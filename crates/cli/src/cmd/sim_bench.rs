@@ -77,7 +77,8 @@ pub struct SimBenchArgs {
     /// Image size `WxH` (the demo model was trained on 320x240).
     #[arg(long, default_value = "320x240", value_parser = parse_size)]
     pub size: (u32, u32),
-    /// burn backend for the network: flex (CPU), cuda, cuda:N, wgpu.
+    /// burn backend for the network: flex (CPU), or in a GPU build cuda, cuda:N, wgpu,
+    /// wgpu:N, wgpu:cpu (README, section GPU).
     #[arg(long, default_value = "flex")]
     pub device: String,
     /// Worker threads (default: one per CPU).

@@ -25,7 +25,8 @@ pub struct Overrides {
     /// Total epochs (overrides `train.epochs`).
     #[arg(long)]
     pub epochs: Option<u32>,
-    /// burn backend: flex (CPU), cuda, cuda:N, wgpu (overrides `train.device`).
+    /// burn backend: flex (CPU), or in a GPU build cuda, cuda:N, wgpu,
+    /// wgpu:N, wgpu:cpu (README, section GPU) (overrides `train.device`).
     #[arg(long)]
     pub device: Option<String>,
     /// No progress bar and no per-epoch lines.

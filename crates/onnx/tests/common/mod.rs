@@ -3,37 +3,17 @@
 
 #![allow(dead_code)] // each test file uses its part
 
-use burn::module::{ModuleMapper, Param};
 use burn::tensor::TensorData;
-use mtgrasp_model::{Device, ModelConfig, Module, MultiTaskNet, Tensor};
+use mtgrasp_model::{Device, ModelConfig, MultiTaskNet, Tensor};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-/// Replaces every rank-1 tensor (batch norm gamma, beta, running mean and variance, output
-/// biases) with values in [0.5, 1.5].
-pub struct RandomiseStats(ChaCha8Rng);
-
-impl ModuleMapper for RandomiseStats {
-    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
-        if D != 1 {
-            return param;
-        }
-        let rng = &mut self.0;
-        param.map(|t| {
-            let dims = t.dims();
-            let n = dims.iter().product::<usize>();
-            let v: Vec<f32> = (0..n).map(|_| rng.random_range(0.5..1.5)).collect();
-            Tensor::from_data(TensorData::new(v, dims), &t.device())
-        })
-    }
-}
-
+/// A network of `cfg` drawn from `seed` with its rank-1 tensors spread (batch-norm
+/// statistics, biases): `mtgrasp_model::testing::randomise_rank1`.
 pub fn randomised(cfg: &ModelConfig, seed: u64) -> MultiTaskNet {
     let dev = Device::flex();
     dev.seed(seed);
-    MultiTaskNet::new(cfg, &dev)
-        .unwrap()
-        .map(&mut RandomiseStats(ChaCha8Rng::seed_from_u64(seed)))
+    mtgrasp_model::testing::randomise_rank1(MultiTaskNet::new(cfg, &dev).unwrap(), seed)
 }
 
 pub fn random_input(c: usize, size: usize, seed: u64) -> Vec<f32> {

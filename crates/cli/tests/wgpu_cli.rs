@@ -1,0 +1,151 @@
+//! `mtgrasp predict --device wgpu:cpu` writes the predictions file that flex writes, up to
+//! score rounding (feature `wgpu`; runs on Mesa's lavapipe where there is no GPU, see
+//! crates/train/tests/wgpu_agreement.rs; `MTGRASP_TEST_WGPU_DEVICE` names another adapter).
+
+#![cfg(feature = "wgpu")]
+
+mod util;
+use util::{fixture, mtgrasp};
+
+use mtgrasp_data::image_io::{DepthImage, save_depth_tiff};
+use mtgrasp_model::testing::randomise_rank1;
+use mtgrasp_model::{Device, InputMode, ModelConfig, MultiTaskNet};
+use mtgrasp_scene::{PredictionRecord, read_predictions};
+use std::path::{Path, PathBuf};
+
+fn wgpu_name() -> String {
+    std::env::var("MTGRASP_TEST_WGPU_DEVICE").unwrap_or_else(|_| "wgpu:cpu".to_string())
+}
+
+fn predict(
+    weights: &Path,
+    image: &Path,
+    depth: Option<&Path>,
+    device: &str,
+    out: &Path,
+) -> Vec<PredictionRecord> {
+    let mut cmd = mtgrasp();
+    cmd.args(["predict", "--weights"])
+        .arg(weights)
+        .arg("--image")
+        .arg(image)
+        .args(["--device", device, "--out"])
+        .arg(out);
+    if let Some(d) = depth {
+        cmd.arg("--depth").arg(d);
+    }
+    cmd.assert().success();
+    read_predictions(&out.join("predictions.jsonl")).unwrap()
+}
+
+/// Entries scoring this close to the file's 0.01 cut-off may be on one side of it on one
+/// backend and on the other side on the other.
+const NEAR_CUTOFF: f32 = 0.0101;
+const SCORE_TOL: f32 = 1e-4;
+const PIXEL_TOL: f64 = 1e-2;
+
+fn corners_close(a: &[[f64; 2]; 4], b: &[[f64; 2]; 4]) -> bool {
+    a.iter()
+        .zip(b)
+        .all(|(p, q)| (p[0] - q[0]).abs() <= PIXEL_TOL && (p[1] - q[1]).abs() <= PIXEL_TOL)
+}
+
+/// Every grasp and object of `a` has a twin in `b` (same class, score within SCORE_TOL,
+/// geometry within PIXEL_TOL), except entries next to the cut-off; returns how many were
+/// matched.
+fn assert_same_predictions(a: &PredictionRecord, b: &PredictionRecord) -> usize {
+    let mut matched = 0;
+    for g in &a.grasps {
+        let twin = b.grasps.iter().any(|h| {
+            (g.score - h.score).abs() <= SCORE_TOL
+                && g.class == h.class
+                && corners_close(&g.corners, &h.corners)
+        });
+        assert!(
+            twin || g.score < NEAR_CUTOFF,
+            "grasp {g:?} has no twin on wgpu"
+        );
+        matched += usize::from(twin);
+    }
+    for o in &a.objects {
+        let twin = b.objects.iter().any(|p| {
+            (o.score - p.score).abs() <= SCORE_TOL
+                && o.class == p.class
+                && o.bbox
+                    .iter()
+                    .zip(&p.bbox)
+                    .all(|(x, y)| (x - y).abs() <= PIXEL_TOL)
+        });
+        assert!(
+            twin || o.score < NEAR_CUTOFF,
+            "object {o:?} has no twin on wgpu"
+        );
+        matched += usize::from(twin);
+    }
+    let count = |r: &PredictionRecord| {
+        r.grasps.iter().filter(|g| g.score >= NEAR_CUTOFF).count()
+            + r.objects.iter().filter(|o| o.score >= NEAR_CUTOFF).count()
+    };
+    assert_eq!(count(a), count(b), "entries above the cut-off");
+    matched
+}
+
+fn saved(dir: &Path, name: &str, cfg: &ModelConfig) -> PathBuf {
+    let p = dir.join(name);
+    let flex = Device::flex();
+    flex.seed(21);
+    // Spread rank-1 tensors (output biases among them): distinct, untied scores, so that
+    // both backends' NMS keeps the same detections.
+    randomise_rank1(MultiTaskNet::new(cfg, &flex).unwrap(), 21)
+        .save(&p)
+        .unwrap();
+    p
+}
+
+#[test]
+fn predict_on_wgpu_writes_what_flex_writes() {
+    let root = tempfile::tempdir().unwrap();
+    let image = fixture("cornell").join("pcd0177r.png");
+    let vmrd = saved(
+        root.path(),
+        "vmrd.safetensors",
+        &ModelConfig::tiny_vmrd(96, &mtgrasp_data::VMRD_CLASSES),
+    );
+    let cornell = saved(
+        root.path(),
+        "cornell.safetensors",
+        &ModelConfig::tiny_cornell(96, InputMode::Rgd),
+    );
+    let depth = root.path().join("pcd0177d.tiff");
+    let ramp = (0..640 * 480)
+        .map(|i| 0.6 + (i % 640) as f32 * 1e-4)
+        .collect();
+    save_depth_tiff(&depth, &DepthImage::from_vec(640, 480, ramp).unwrap()).unwrap();
+    for (what, weights, depth) in [
+        ("multi-task", &vmrd, None),
+        ("Cornell RG-D", &cornell, Some(depth.as_path())),
+    ] {
+        let a = predict(
+            weights,
+            &image,
+            depth,
+            "flex",
+            &root.path().join(format!("{what}-flex")),
+        );
+        let b = predict(
+            weights,
+            &image,
+            depth,
+            &wgpu_name(),
+            &root.path().join(format!("{what}-wgpu")),
+        );
+        assert_eq!(a.len(), 1);
+        assert_eq!(b.len(), 1);
+        let matched = assert_same_predictions(&a[0], &b[0]);
+        assert!(
+            matched > 0,
+            "{what}: nothing predicted, the comparison is empty"
+        );
+        eprintln!("{what}: {matched} entries agree");
+    }
+}

@@ -1,0 +1,64 @@
+//! Networks for the tests of the crates above (feature `testing`, enabled by their
+//! dev-dependencies only; nothing a user runs links it).
+
+use crate::{Module, MultiTaskNet, Tensor};
+use burn::module::{ModuleMapper, Param};
+use burn::tensor::TensorData;
+
+/// `net` with every rank-1 tensor (batch-norm scale, shift, running mean and variance;
+/// the heads' output biases) replaced by values in [0.5, 1.5) drawn from `seed`. A fresh
+/// network's inference-mode batch norm is the identity and its scores all sit at the
+/// prior; after this, batch norm folding and score ordering are exercised.
+pub fn randomise_rank1(net: MultiTaskNet, seed: u64) -> MultiTaskNet {
+    net.map(&mut Rank1(seed))
+}
+
+/// The mapper: a splitmix64 stream (deterministic, no generator crate needed).
+struct Rank1(u64);
+
+impl Rank1 {
+    fn next_unit(&mut self) -> f32 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        (z >> 40) as f32 / (1u64 << 24) as f32
+    }
+}
+
+impl ModuleMapper for Rank1 {
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        if D != 1 {
+            return param;
+        }
+        param.map(|t| {
+            let dims = t.dims();
+            let v: Vec<f32> = (0..dims[0]).map(|_| 0.5 + self.next_unit()).collect();
+            Tensor::from_data(TensorData::new(v, dims), &t.device())
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Device, ModelConfig};
+
+    #[test]
+    fn rank1_values_are_spread_in_range_and_seeded() {
+        let cfg = ModelConfig::tiny_cornell(64, crate::InputMode::Rgb);
+        let dev = Device::flex();
+        let a = randomise_rank1(MultiTaskNet::new(&cfg, &dev).unwrap(), 1);
+        let b = randomise_rank1(MultiTaskNet::new(&cfg, &dev).unwrap(), 1);
+        let v = |n: &MultiTaskNet| {
+            let bias = n.gd_heads[0].output.bias.as_ref().unwrap().val();
+            bias.into_data().try_to_vec::<f32>().unwrap()
+        };
+        let (va, vb) = (v(&a), v(&b));
+        assert_eq!(va, vb);
+        assert!(va.iter().all(|x| (0.5..1.5).contains(x)));
+        let mean = va.iter().sum::<f32>() / va.len() as f32;
+        assert!((mean - 1.0).abs() < 0.2, "{mean}");
+    }
+}
