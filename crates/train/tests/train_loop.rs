@@ -6,11 +6,8 @@ use mtgrasp_data::augment::AugmentConfig;
 use mtgrasp_model::{InputMode, ModelConfig};
 use mtgrasp_train::TrainError;
 use mtgrasp_train::checkpoint::{MODEL_FILE, checkpoint_dir};
-use mtgrasp_train::config::{
-    DataConfig, LoopConfig, LrSchedule, OptimConfig, SplitKind, TrainConfig,
-};
+use mtgrasp_train::config::{SplitKind, TrainConfig};
 use mtgrasp_train::trainer::{Outcome, RunSummary, TrainOptions, train};
-use safetensors::SafeTensors;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex, atomic::AtomicBool};
@@ -19,54 +16,14 @@ use std::sync::{Arc, Mutex, atomic::AtomicBool};
 /// from the same weights must not interleave their initialisation.
 static INIT: Mutex<()> = Mutex::new(());
 
+mod common;
+use common::{config, read_weights};
+
 fn data(dir: &Path, depth: bool) -> PathBuf {
     let d = dir.join("data");
     std::fs::create_dir_all(&d).unwrap();
     mtgrasp_train::synthetic::write_tiny_cornell(&d, 8, 80, 3, depth).unwrap();
     d
-}
-
-fn config(data: &Path, out: &Path, epochs: u32) -> TrainConfig {
-    TrainConfig {
-        data: DataConfig {
-            path: data.to_path_buf(),
-            format: None,
-            split: SplitKind::Image,
-            folds: 4,
-            fold: 0,
-            train_fraction: 0.9,
-            split_seed: 0,
-        },
-        model: ModelConfig::tiny_cornell(64, InputMode::Rgb),
-        optim: OptimConfig::Sgd {
-            lr: 1e-2,
-            momentum: 0.9,
-            dampening: 0.0,
-            nesterov: false,
-            weight_decay: 5e-4,
-            clip_norm: None,
-        },
-        schedule: LrSchedule::Step {
-            every_epochs: 1,
-            factor: 0.5,
-        },
-        train: LoopConfig {
-            epochs,
-            batch: 2,
-            seed: 11,
-            out: out.to_path_buf(),
-            prefetch: 1,
-            progress: false,
-            ..LoopConfig::default()
-        },
-        augment: AugmentConfig {
-            max_rotation_deg: 10.0,
-            ..AugmentConfig::default()
-        },
-        loss: Default::default(),
-        postprocess: Default::default(),
-        validation: Default::default(),
-    }
 }
 
 fn quiet<'a>() -> TrainOptions<'a> {
@@ -94,28 +51,8 @@ fn run_error(cfg: &TrainConfig, options: TrainOptions<'_>) -> String {
     run(cfg, options).unwrap_err().to_string()
 }
 
-/// Every tensor of a weights file, by name.
-fn weights(path: &Path) -> Vec<(String, Vec<f32>)> {
-    let bytes = std::fs::read(path).unwrap();
-    let st = SafeTensors::deserialize(&bytes).unwrap();
-    let mut out: Vec<(String, Vec<f32>)> = st
-        .tensors()
-        .into_iter()
-        .map(|(name, view)| {
-            let v = view
-                .data()
-                .chunks_exact(4)
-                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                .collect();
-            (name, v)
-        })
-        .collect();
-    out.sort_by(|a, b| a.0.cmp(&b.0));
-    out
-}
-
 fn assert_same_weights(a: &Path, b: &Path) {
-    let (wa, wb) = (weights(a), weights(b));
+    let (wa, wb) = (read_weights(a), read_weights(b));
     assert_eq!(wa.len(), wb.len());
     for ((na, va), (nb, vb)) in wa.iter().zip(&wb) {
         assert_eq!(na, nb);

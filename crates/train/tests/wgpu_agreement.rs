@@ -31,11 +31,10 @@ use mtgrasp_model::{
     Device, GraspLabel, InputMode, Labels, LossConfig, ModelConfig, Module, MultiTaskNet,
     ObjectLabel, Tensor, build_targets, device_from_name, loss,
 };
+mod common;
+use common::{config, read_weights};
 use mtgrasp_train::checkpoint::{MODEL_FILE, checkpoint_dir};
-use mtgrasp_train::config::{
-    DataConfig, LoopConfig, LrSchedule, MODEL_PRESETS, OptimConfig, SplitKind, TrainConfig,
-    model_preset,
-};
+use mtgrasp_train::config::{MODEL_PRESETS, TrainConfig, model_preset};
 use mtgrasp_train::trainer::{Outcome, TrainOptions, train};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -220,25 +219,6 @@ fn train_step(weights: &Path, labels: &[Labels], device: &Device, out: &Path) ->
     }
 }
 
-fn read_weights(path: &Path) -> Vec<(String, Vec<f32>)> {
-    let bytes = std::fs::read(path).unwrap();
-    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
-    let mut out: Vec<(String, Vec<f32>)> = st
-        .tensors()
-        .into_iter()
-        .map(|(name, view)| {
-            let v = view
-                .data()
-                .chunks_exact(4)
-                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                .collect();
-            (name, v)
-        })
-        .collect();
-    out.sort_by(|a, b| a.0.cmp(&b.0));
-    out
-}
-
 fn assert_weights_close(a: &Path, b: &Path, tol: f32, what: &str) {
     let (wa, wb) = (read_weights(a), read_weights(b));
     assert_eq!(wa.len(), wb.len(), "{what}: tensor count");
@@ -299,45 +279,14 @@ fn one_training_step_agrees_with_flex() {
     }
 }
 
+/// [`config`] with RG-D input, seed 5, the default augmentation, on `device`.
 fn tiny_run(data: &Path, out: &Path, epochs: u32, device: &str) -> TrainConfig {
-    TrainConfig {
-        data: DataConfig {
-            path: data.to_path_buf(),
-            format: None,
-            split: SplitKind::Image,
-            folds: 4,
-            fold: 0,
-            train_fraction: 0.9,
-            split_seed: 0,
-        },
-        model: ModelConfig::tiny_cornell(64, InputMode::Rgd),
-        optim: OptimConfig::Sgd {
-            lr: 1e-2,
-            momentum: 0.9,
-            dampening: 0.0,
-            nesterov: false,
-            weight_decay: 5e-4,
-            clip_norm: None,
-        },
-        schedule: LrSchedule::Step {
-            every_epochs: 1,
-            factor: 0.5,
-        },
-        train: LoopConfig {
-            epochs,
-            batch: 2,
-            seed: 5,
-            device: device.to_string(),
-            out: out.to_path_buf(),
-            prefetch: 1,
-            progress: false,
-            ..LoopConfig::default()
-        },
-        augment: AugmentConfig::default(),
-        loss: Default::default(),
-        postprocess: Default::default(),
-        validation: Default::default(),
-    }
+    let mut c = config(data, out, epochs);
+    c.model = ModelConfig::tiny_cornell(64, InputMode::Rgd);
+    c.train.seed = 5;
+    c.train.device = device.to_string();
+    c.augment = AugmentConfig::default();
+    c
 }
 
 #[test]
