@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# Trains a built-in model from scratch and copies its final weights and curves into
+# models/NAME/ (the card, models/NAME/README.md, is written by hand from the run's numbers).
+#
+#   models/train.sh cornell    [MTGRASP=path/to/mtgrasp] [DATA=path/to/cornell]
+#   models/train.sh vmrd-sim   [MTGRASP=...]
+#
+# Runs from the workspace root; writes runs/model-NAME (the training run, resumable: rerun
+# the same command after an interruption) and, for vmrd-sim, runs/synth-vmrd-sim (the
+# simulated piles). The shipped weights are the run's *last* checkpoint (the final epoch),
+# not the best-scoring one, so that the held-out numbers in the card were not used to
+# choose the weights.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+name="${1:?usage: models/train.sh cornell|vmrd-sim}"
+bin="${MTGRASP:-target/release/mtgrasp}"
+[ -x "$bin" ] || cargo build --release
+run="runs/model-$name"
+resume=()
+[ -d "$run/checkpoints/last" ] && resume=(--resume)
+case "$name" in
+  cornell)
+    data="${DATA:-${MTGRASP_DATA:-../shared/data}/cornell}"
+    "$bin" train --config models/cornell/train.toml --data "$data" --out "$run" "${resume[@]}"
+    ;;
+  vmrd-sim)
+    data=runs/synth-vmrd-sim
+    synth_resume=()
+    [ -f "$data/synth.json" ] && synth_resume=(--resume)
+    "$bin" synth vmrd --kind mixed --size 320x240 \
+      --classes box,banana,apple,cup,screwdriver,tape,bottle,umbrella \
+      --scenes 6000 --seed 7 --out "$data" "${synth_resume[@]}"
+    "$bin" train --config models/vmrd-sim/train.toml --data "$data" --out "$run" "${resume[@]}"
+    ;;
+  *) echo "unknown model $name (cornell or vmrd-sim)" >&2; exit 2 ;;
+esac
+mkdir -p "models/$name"
+cp "$run/checkpoints/last/model.safetensors" "models/$name/model.safetensors.tmp"
+mv "models/$name/model.safetensors.tmp" "models/$name/model.safetensors"
+cp "$run/curves.png" "models/$name/curves.png"
+cp "$run/metrics.csv" "models/$name/metrics.csv"
+git rev-parse HEAD > "models/$name/revision.txt" 2>/dev/null || true
+echo "models/$name/model.safetensors written from $run/checkpoints/last"
