@@ -71,13 +71,17 @@ fn export_writes_an_onnx_model_and_refuses_bad_outputs() {
     assert!(!root.path().join("old.onnx").exists());
 }
 
+/// `--backend ort` runs where the binary has ONNX Runtime and the library is found (the
+/// test build has it: the cli crate's dev-dependencies turn on mtgrasp-infer/ort), and
+/// otherwise fails saying how to get it: the build feature or the library.
 #[test]
-fn predict_with_ort_in_a_build_without_it_says_how_to_get_it() {
+fn predict_with_ort_runs_or_says_how_to_get_it() {
     let root = tempfile::tempdir().unwrap();
     let w = tiny_cornell_weights(root.path());
     let img = util::fixture("cornell/pcd0177r.png");
     let depth = util::fixture("cornell/pcd0177.txt");
-    let assert = mtgrasp()
+    let out = root.path().join("out");
+    let output = mtgrasp()
         .args(["predict", "--backend", "ort", "--weights"])
         .arg(&w)
         .arg("--image")
@@ -85,13 +89,18 @@ fn predict_with_ort_in_a_build_without_it_says_how_to_get_it() {
         .arg("--depth")
         .arg(&depth)
         .arg("--out")
-        .arg(root.path().join("out"))
-        .assert()
-        .failure();
-    if cfg!(feature = "ort") {
-        return;
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    if output.status.success() {
+        assert!(out.join("predictions.jsonl").is_file());
+    } else {
+        assert!(
+            stderr.contains("--features ort") || stderr.contains("ORT_DYLIB_PATH"),
+            "{stderr}"
+        );
     }
-    assert.stderr(predicate::str::contains("--features ort"));
     mtgrasp()
         .args(["predict", "--backend", "tensorrt", "--weights"])
         .arg(&w)

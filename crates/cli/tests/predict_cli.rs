@@ -344,3 +344,31 @@ fn runs_on_the_real_cornell_sample_and_vmrd_photos() {
     let ids: Vec<&str> = records.iter().map(|r| r.image.as_str()).collect();
     assert_eq!(ids, ["01076", "01121", "02382", "03574"]);
 }
+
+/// Without --weights, predict uses a built-in model of `models/`, chosen by the input: the
+/// Cornell one with depth, the VMRD one without; both find grasps on a real Cornell image.
+#[test]
+fn built_in_models_are_chosen_by_the_input() {
+    let root = tempfile::tempdir().unwrap();
+    let cornell = mtgrasp_testutil::fixture("cornell");
+    for (depth, model) in [(true, "models/cornell"), (false, "models/vmrd-sim")] {
+        let out = root.path().join(model.replace('/', "-"));
+        let mut cmd = mtgrasp();
+        cmd.arg("predict")
+            .arg("--image")
+            .arg(cornell.join("pcd0177r.png"));
+        if depth {
+            cmd.arg("--depth").arg(cornell.join("pcd0177.txt"));
+        }
+        cmd.arg("--out")
+            .arg(&out)
+            .assert()
+            .success()
+            .stdout(predicate::str::contains(format!(
+                "the built-in model {model}"
+            )));
+        let records = mtgrasp_scene::read_predictions(&out.join("predictions.jsonl")).unwrap();
+        assert_eq!(records.len(), 1);
+        assert!(!records[0].grasps.is_empty(), "{model}: no grasp");
+    }
+}

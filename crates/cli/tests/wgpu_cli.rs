@@ -1,8 +1,6 @@
 //! `mtgrasp predict --device wgpu:cpu` writes the predictions file that flex writes, up to
-//! score rounding (feature `wgpu`; runs on Mesa's lavapipe where there is no GPU, see
+//! score rounding (this crate's dev-dependency turns on `mtgrasp-model/wgpu`; runs on Mesa's lavapipe where there is no GPU, see
 //! crates/train/tests/wgpu_agreement.rs; `MTGRASP_TEST_WGPU_DEVICE` names another adapter).
-
-#![cfg(feature = "wgpu")]
 
 mod util;
 use util::{fixture, mtgrasp};
@@ -13,8 +11,12 @@ use mtgrasp_model::{Device, InputMode, ModelConfig, MultiTaskNet};
 use mtgrasp_scene::{PredictionRecord, read_predictions};
 use std::path::{Path, PathBuf};
 
-fn wgpu_name() -> String {
-    std::env::var("MTGRASP_TEST_WGPU_DEVICE").unwrap_or_else(|_| "wgpu:cpu".to_string())
+/// The adapter's name, or `None` (skipped; a failure under CI) without one.
+fn wgpu_name() -> Option<String> {
+    match mtgrasp_model::testing::wgpu_test_device() {
+        Ok((name, _)) => Some(name),
+        Err(why) => mtgrasp_testutil::unavailable(&why),
+    }
 }
 
 fn predict(
@@ -104,6 +106,7 @@ fn saved(dir: &Path, name: &str, cfg: &ModelConfig) -> PathBuf {
 
 #[test]
 fn predict_on_wgpu_writes_what_flex_writes() {
+    let Some(wgpu) = wgpu_name() else { return };
     let root = tempfile::tempdir().unwrap();
     let image = fixture("cornell").join("pcd0177r.png");
     let vmrd = saved(
@@ -136,7 +139,7 @@ fn predict_on_wgpu_writes_what_flex_writes() {
             weights,
             &image,
             depth,
-            &wgpu_name(),
+            &wgpu,
             &root.path().join(format!("{what}-wgpu")),
         );
         assert_eq!(a.len(), 1);

@@ -28,7 +28,8 @@
 //!
 //! # Decisions
 //! - `--weights` names a `.safetensors` file, a checkpoint folder or a training run's
-//!   folder (its best checkpoint, else its last): [`weights::resolve_weights`].
+//!   folder (its best checkpoint, else its last): [`weights::resolve_weights`]; left out,
+//!   a built-in model of `models/` chosen by the input ([`builtin`]).
 //! - An alpha channel is dropped with a note; a grey image is refused (the network was
 //!   trained on colour); a depth image is required when the input mode uses depth and must
 //!   have the colour image's size ([`files`], [`predict`]).
@@ -36,11 +37,13 @@
 //! - [`Backend::Ort`] (cargo feature `ort`) runs the same network exported to ONNX in
 //!   ONNX Runtime; decoding and post-processing are shared.
 
+pub mod builtin;
 mod error;
 pub mod files;
 pub mod predict;
 mod predictor;
 pub mod weights;
 
+pub use builtin::BuiltinModel;
 pub use error::InferError;
 pub use predictor::{Backend, Predictor, Timings};

@@ -40,6 +40,31 @@ impl ModuleMapper for Rank1 {
     }
 }
 
+/// The variable naming the wgpu adapter the agreement tests run on (default `wgpu:cpu`,
+/// Mesa's lavapipe, which executes Vulkan on the CPU).
+pub const WGPU_TEST_DEVICE_VAR: &str = "MTGRASP_TEST_WGPU_DEVICE";
+
+/// The wgpu device of the agreement tests (`$MTGRASP_TEST_WGPU_DEVICE`, default
+/// `wgpu:cpu`) with its name, checked to run a kernel; `Err` says why not (no wgpu in this
+/// build, no Vulkan adapter), for the test to skip or fail with that message instead of a
+/// panic deep inside wgpu.
+pub fn wgpu_test_device() -> Result<(String, crate::Device), String> {
+    let name = std::env::var(WGPU_TEST_DEVICE_VAR).unwrap_or_else(|_| "wgpu:cpu".to_string());
+    let device = crate::device_from_name(&name).map_err(|e| format!("{name}: {e}"))?;
+    let probe = std::panic::catch_unwind(|| {
+        let t = Tensor::<1>::from_data(TensorData::new(vec![1.0f32, 2.0], [2]), &device);
+        t.sum().into_data().try_to_vec::<f32>().ok().map(|v| v[0])
+    });
+    match probe {
+        Ok(Some(3.0)) => Ok((name, device)),
+        other => Err(format!(
+            "the wgpu device {name:?} (it does not run: {other:?}; on a machine without a GPU \
+             install Mesa's software Vulkan driver, apt-get install mesa-vulkan-drivers \
+             libvulkan1, or name an adapter with {WGPU_TEST_DEVICE_VAR})"
+        )),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

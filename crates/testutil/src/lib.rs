@@ -57,19 +57,23 @@ fn locate(name: &str) -> Result<PathBuf, String> {
 pub fn real_data(name: &str) -> Option<PathBuf> {
     match locate(name) {
         Ok(dir) => Some(dir),
-        Err(why) if data_required() => {
-            panic!(
-                "this test needs the real sample data: {why} (CI or MTGRASP_REQUIRE_DATA is set)"
-            )
-        }
-        Err(why) => {
-            let thread = std::thread::current();
-            let test = thread.name().unwrap_or("a test");
-            // Straight to the stream: libtest captures the print macros.
-            let _ = writeln!(std::io::stderr().lock(), "skipped {test}: {why}");
-            None
-        }
+        Err(why) => unavailable(&format!("the real sample data: {why}")),
     }
+}
+
+/// What a test does when something it needs (`what`: data, a program, a GPU adapter) is
+/// not on this machine: panics naming it when tests are required to run in full
+/// ([`data_required`]: `.ci/run` installs everything and sets `CI`), else writes
+/// "skipped <test>: ..." straight to stderr (libtest captures the print macros) and
+/// returns `None`, for the test to return early.
+pub fn unavailable<T>(what: &str) -> Option<T> {
+    if data_required() {
+        panic!("this test needs {what} (CI or MTGRASP_REQUIRE_DATA is set)");
+    }
+    let thread = std::thread::current();
+    let test = thread.name().unwrap_or("a test");
+    let _ = writeln!(std::io::stderr().lock(), "skipped {test}: needs {what}");
+    None
 }
 
 /// An external program a test drives (headless Chromium, schemathesis): the path in the
@@ -89,17 +93,10 @@ pub fn external_tool(var: &str, names: &[&str], install: &str) -> Option<PathBuf
     if found.is_some() {
         return found;
     }
-    let why = format!(
-        "{} not found (set {var} or put it on PATH; {install})",
+    unavailable(&format!(
+        "an external program: {} not found (set {var} or put it on PATH; {install})",
         names.join(" / ")
-    );
-    if data_required() {
-        panic!("this test needs an external program: {why} (CI or MTGRASP_REQUIRE_DATA is set)");
-    }
-    let thread = std::thread::current();
-    let test = thread.name().unwrap_or("a test");
-    let _ = writeln!(std::io::stderr().lock(), "skipped {test}: {why}");
-    None
+    ))
 }
 
 /// The fixture folder (or file) `name` of the workspace: `crates/testutil/fixtures/name`

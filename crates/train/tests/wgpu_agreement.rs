@@ -1,7 +1,9 @@
-//! The wgpu backend computes what flex computes (feature `wgpu`). On a machine without a
-//! GPU these run on Mesa's lavapipe, a Vulkan driver that executes on the CPU
-//! (`apt-get install mesa-vulkan-drivers libvulkan1`); `MTGRASP_TEST_WGPU_DEVICE` names
-//! another adapter (for example `wgpu` for the best GPU), default `wgpu:cpu`.
+//! The wgpu backend computes what flex computes (this crate's dev-dependency turns on
+//! `mtgrasp-model/wgpu`). On a machine without a GPU these run on Mesa's lavapipe, a
+//! Vulkan driver that executes on the CPU (`apt-get install mesa-vulkan-drivers
+//! libvulkan1`); `MTGRASP_TEST_WGPU_DEVICE` names another adapter (for example `wgpu` for
+//! the best GPU), default `wgpu:cpu`. Without an adapter the tests are skipped, and fail
+//! under CI (`.ci/run` installs lavapipe).
 //!
 //! Tolerances. Both backends compute in f32; they differ only in the order of the
 //! additions inside convolutions, reductions and batch-norm statistics. One such sum of K
@@ -19,17 +21,15 @@
 //!   gradient is at the rounding-noise level by up to lr in either direction, depending on
 //!   the sign the noise takes on each backend.)
 
-#![cfg(feature = "wgpu")]
-
 use burn::module::{ModuleVisitor, Param};
 use burn::optim::{GradientsParams, ModuleOptimizer, SgdConfig};
 use burn::tensor::{Gradients, TensorData};
 use mtgrasp_data::augment::AugmentConfig;
 use mtgrasp_geometry::{BBox, GraspRect};
-use mtgrasp_model::testing::randomise_rank1;
+use mtgrasp_model::testing::{randomise_rank1, wgpu_test_device};
 use mtgrasp_model::{
     Device, GraspLabel, InputMode, Labels, LossConfig, ModelConfig, Module, MultiTaskNet,
-    ObjectLabel, Tensor, build_targets, device_from_name, loss,
+    ObjectLabel, Tensor, build_targets, loss,
 };
 mod common;
 use common::{config, read_weights};
@@ -40,27 +40,10 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::path::Path;
 
-/// The wgpu device under test, checked to run a kernel (a clear message when no Vulkan
-/// adapter is there, instead of a panic deep inside wgpu).
-fn wgpu_name() -> String {
-    std::env::var("MTGRASP_TEST_WGPU_DEVICE").unwrap_or_else(|_| "wgpu:cpu".to_string())
-}
-
-fn wgpu() -> Device {
-    let name = wgpu_name();
-    let device = device_from_name(&name).unwrap();
-    let probe = std::panic::catch_unwind(|| {
-        let t = Tensor::<1>::from_data(TensorData::new(vec![1.0f32, 2.0], [2]), &device);
-        t.sum().into_data().try_to_vec::<f32>().unwrap()[0]
-    });
-    match probe {
-        Ok(3.0) => device,
-        other => panic!(
-            "the wgpu device {name:?} does not run ({other:?}): on a machine without a GPU \
-             install Mesa's software Vulkan driver (apt-get install mesa-vulkan-drivers \
-             libvulkan1), or name an adapter with MTGRASP_TEST_WGPU_DEVICE"
-        ),
-    }
+/// The wgpu device under test and its name (`mtgrasp_model::testing::wgpu_test_device`),
+/// or `None`, the test skipped (failed under CI), where this machine has no adapter.
+fn wgpu() -> Option<(String, Device)> {
+    wgpu_test_device().map_or_else(|why| mtgrasp_testutil::unavailable(&why), Some)
 }
 
 /// A network of `cfg` with weights drawn on flex from `seed`, saved in `dir`.
@@ -103,7 +86,7 @@ fn worst_difference(a: &[f32], b: &[f32]) -> (f32, f32) {
 
 #[test]
 fn every_preset_forward_agrees_with_flex() {
-    let device = wgpu();
+    let Some((_, device)) = wgpu() else { return };
     let root = tempfile::tempdir().unwrap();
     for (i, name) in MODEL_PRESETS.iter().enumerate() {
         let mut cfg = model_preset(name).unwrap();
@@ -236,7 +219,7 @@ fn assert_weights_close(a: &Path, b: &Path, tol: f32, what: &str) {
 
 #[test]
 fn one_training_step_agrees_with_flex() {
-    let device = wgpu();
+    let Some((_, device)) = wgpu() else { return };
     let root = tempfile::tempdir().unwrap();
     let cases = [
         (
@@ -291,12 +274,11 @@ fn tiny_run(data: &Path, out: &Path, epochs: u32, device: &str) -> TrainConfig {
 
 #[test]
 fn training_on_wgpu_resumes_and_its_checkpoint_loads_on_flex() {
-    let device = wgpu();
+    let Some((name, device)) = wgpu() else { return };
     let root = tempfile::tempdir().unwrap();
     let data = root.path().join("data");
     std::fs::create_dir_all(&data).unwrap();
     mtgrasp_train::synthetic::write_tiny_cornell(&data, 8, 80, 3, true).unwrap();
-    let name = wgpu_name();
     let quiet = || TrainOptions {
         quiet: true,
         ..TrainOptions::default()

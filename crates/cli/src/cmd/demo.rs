@@ -1,14 +1,19 @@
-//! `mtgrasp demo`: the whole pipeline on built-in synthetic data, as a chain of the real
-//! subcommands (each printed before it runs, so it can be typed by hand):
+//! `mtgrasp demo`: the whole pipeline on simulated piles, as a chain of the real
+//! subcommands (each printed before it runs, so it can be typed by hand).
 //!
-//! 1. `mtgrasp synth vmrd` — simulated piles (cluttered, stacking, invisible-target scenes)
-//!    of 8 of the 31 VMRD classes ([`DEMO_CLASSES`]) in VMRD layout, with a train / test
-//!    image set;
-//! 2. `mtgrasp train` — the small multi-task network of `configs/vmrd-demo.toml` on the
-//!    `trainval` images;
-//! 3. `mtgrasp predict` — the trained network on the `test` images: predictions file,
-//!    annotated pictures and the pick plan for a target class;
-//! 4. `mtgrasp eval vmrd` — mAPg, detection mAP and relation OR / OP / IA on `test`.
+//! By default it takes about a minute and uses the built-in model (`models/vmrd-sim`):
+//!
+//! 1. `mtgrasp synth vmrd` — fresh test piles (cluttered, stacking, invisible-target
+//!    scenes) of the model's classes, from a seed that did not make its training piles;
+//! 2. `mtgrasp predict` — the built-in network on them: predictions file, annotated
+//!    pictures and the pick plan for a target class;
+//! 3. `mtgrasp eval vmrd` — mAPg, detection mAP and relation OR / OP / IA (by object
+//!    count) on those piles.
+//!
+//! `mtgrasp demo --train` trains instead: it simulates a training set as well (8 of the 31
+//! VMRD classes, [`DEMO_CLASSES`], with a train / test image set) and trains the small
+//! multi-task network of `configs/vmrd-demo.toml` on it before predicting (about 14
+//! minutes on 2 cores).
 //!
 //! Every step resumes: running the demo again continues a stopped synth or training run
 //! and redoes only the cheap steps.
@@ -30,25 +35,39 @@ const VMRD_DEMO: &str = include_str!("../../configs/vmrd-demo.toml");
 /// far more data and training (`--classes all`).
 pub const DEMO_CLASSES: &str = "box,banana,apple,cup,screwdriver,tape,bottle,umbrella";
 
+/// The seed `models/train.sh vmrd-sim` simulates the built-in model's training piles
+/// from: the built-in demo refuses it, so that its test piles are unseen.
+pub const BUILTIN_TRAINING_SEED: u64 = 7;
+
 /// Arguments of `mtgrasp demo`.
 #[derive(Args)]
 pub struct DemoArgs {
     /// Output folder (data set, training run, predictions, pictures).
     #[arg(long, value_name = "DIR", default_value = "mtgrasp-demo")]
     pub out: PathBuf,
-    /// Simulated scenes (10% go to the test set).
-    #[arg(long, default_value_t = 1500)]
-    pub scenes: u64,
-    /// Classes of the simulated objects (comma-separated VMRD class names), or `all` for
-    /// the 31 VMRD classes.
-    #[arg(long, default_value = DEMO_CLASSES)]
+    /// Train a network from scratch on freshly simulated piles (about 14 minutes) instead
+    /// of using the built-in model.
+    #[arg(long)]
+    pub train: bool,
+    /// The network to demonstrate instead of the built-in `models/vmrd-sim` (a weights
+    /// file, checkpoint folder or training run).
+    #[arg(long, value_name = "DIR_OR_FILE", conflicts_with = "train")]
+    pub weights: Option<PathBuf>,
+    /// Simulated scenes: the test piles (default 200), or with --train the whole data set
+    /// (default 1500, 10% of it for testing).
+    #[arg(long)]
+    pub scenes: Option<u64>,
+    /// With --train: classes of the simulated objects (comma-separated VMRD class names),
+    /// or `all` for the 31 VMRD classes. Without, the model's classes.
+    #[arg(long, requires = "train", default_value = DEMO_CLASSES)]
     pub classes: String,
-    /// Training epochs.
-    #[arg(long, default_value_t = 7)]
+    /// With --train: training epochs.
+    #[arg(long, requires = "train", default_value_t = 7)]
     pub epochs: u32,
-    /// Seed of the simulation and of the training run.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
+    /// Seed of the simulation (and of the training run); default 1001, which did not make
+    /// the built-in model's training piles, or 1 with --train.
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Class to plan the picks for; by default the class that most often lies under
     /// another object in the test scenes.
     #[arg(long)]
@@ -57,6 +76,16 @@ pub struct DemoArgs {
     /// wgpu:N, wgpu:cpu (README, section GPU).
     #[arg(long, default_value = "flex")]
     pub device: String,
+}
+
+impl DemoArgs {
+    fn seed(&self) -> u64 {
+        self.seed.unwrap_or(if self.train { 1 } else { 1001 })
+    }
+
+    fn scenes(&self) -> u64 {
+        self.scenes.unwrap_or(if self.train { 1500 } else { 200 })
+    }
 }
 
 /// Runs one step, printing its command line first; a failing step stops the demo.
@@ -95,7 +124,7 @@ fn demo_config(a: &DemoArgs, data: &Path, run: &Path) -> anyhow::Result<String> 
     table.insert("data".into(), d.into());
     let mut t = section(&mut table, "train")?;
     t.insert("epochs".into(), i64::from(a.epochs).into());
-    t.insert("seed".into(), i64::try_from(a.seed).unwrap_or(0).into());
+    t.insert("seed".into(), i64::try_from(a.seed()).unwrap_or(0).into());
     t.insert("device".into(), a.device.clone().into());
     t.insert("out".into(), arg(run).into());
     table.insert("train".into(), t.into());
@@ -119,81 +148,136 @@ fn busiest_support_class(ds: &Dataset, test: &[String]) -> Option<String> {
     Some(best.0.to_string())
 }
 
-/// Checks every argument before the first scene is made, so that a mistake is reported
-/// at once and not after minutes of simulation: the output folder, the classes, the
-/// target (one of the classes), the device, the number of scenes (the synthesiser's
-/// limits, at least 2 so that both image sets get one) and the training configuration
-/// made from them.
-fn check_args(a: &DemoArgs, data: &Path, run: &Path) -> anyhow::Result<()> {
-    mtgrasp_data::atomic::check_output_folder(&a.out, "--out")?;
-    let classes: Vec<String> = if a.classes.trim() == "all" {
-        mtgrasp_data::VMRD_CLASSES
+/// The classes `--classes` names (`all`: the 31 VMRD classes), checked against what the
+/// simulator can make.
+fn parse_classes(list: &str) -> anyhow::Result<Vec<String>> {
+    if list.trim() == "all" {
+        return Ok(mtgrasp_data::VMRD_CLASSES
             .iter()
             .map(|c| c.to_string())
-            .collect()
-    } else {
-        let names: Vec<&str> = a.classes.split(',').collect();
-        mtgrasp_sim::pile::class_indices(&names).context("--classes")?;
-        names.iter().map(|c| c.trim().to_string()).collect()
+            .collect());
+    }
+    let names: Vec<&str> = list.split(',').collect();
+    mtgrasp_sim::pile::class_indices(&names).context("--classes")?;
+    Ok(names.iter().map(|c| c.trim().to_string()).collect())
+}
+
+/// The demo's network (built-in unless --weights or --train) and its classes.
+fn network(a: &DemoArgs, run: &Path) -> anyhow::Result<(PathBuf, Vec<String>)> {
+    if a.train {
+        return Ok((run.to_path_buf(), parse_classes(&a.classes)?));
+    }
+    let file = match &a.weights {
+        Some(w) => mtgrasp_infer::weights::resolve_weights(w).context("--weights")?,
+        None => mtgrasp_infer::BuiltinModel::VmrdSim.weights()?,
     };
+    let info = mtgrasp_model::read_weights_info(&file)?;
+    if info.config.classes.is_empty() || !info.config.od.enabled {
+        anyhow::bail!(
+            "{}: the demo needs a multi-task network (objects, relations, grasps); this one \
+             detects grasps only",
+            file.display()
+        );
+    }
+    Ok((file, info.config.classes))
+}
+
+/// Checks every argument before the first scene is made, so that a mistake is reported
+/// at once and not after minutes of simulation: the output folder, the network, the
+/// classes, the target (one of the classes), the seed, the device, the number of scenes
+/// (the synthesiser's limits; with --train at least 2 so that both image sets get one)
+/// and the training configuration made from them. Returns the network and its classes.
+fn check_args(a: &DemoArgs, data: &Path, run: &Path) -> anyhow::Result<(PathBuf, Vec<String>)> {
+    mtgrasp_data::atomic::check_output_folder(&a.out, "--out")?;
+    let (weights, classes) = network(a, run)?;
     if let Some(t) = &a.target {
         mtgrasp_scene::Target::Class(t.clone())
             .check_known(&classes)
-            .context("--target: the demo's piles hold only the --classes")?;
+            .context("--target: the demo's piles hold only the network's classes")?;
     }
-    mtgrasp_model::device_from_name(&a.device).context("--device")?;
-    if !(2..=9_999_999).contains(&a.scenes) {
+    if !a.train && a.weights.is_none() && a.seed() == BUILTIN_TRAINING_SEED {
         anyhow::bail!(
-            "--scenes must be 2 to 9,999,999 (one pile at least for each of trainval and test), got {}",
-            a.scenes
+            "--seed {BUILTIN_TRAINING_SEED} made the built-in model's training piles \
+             (models/train.sh): choose another seed so that the test piles are unseen"
         );
     }
-    let text = demo_config(a, data, run)?;
-    mtgrasp_train::config::TrainConfig::from_toml(&text, &a.out.join("demo-train.toml"))?;
-    Ok(())
+    mtgrasp_model::device_from_name(&a.device).context("--device")?;
+    let least = if a.train { 2 } else { 1 };
+    if !(least..=9_999_999).contains(&a.scenes()) {
+        anyhow::bail!(
+            "--scenes must be {least} to 9,999,999{}, got {}",
+            if a.train {
+                " (one pile at least for each of trainval and test)"
+            } else {
+                ""
+            },
+            a.scenes()
+        );
+    }
+    if a.train {
+        let text = demo_config(a, data, run)?;
+        mtgrasp_train::config::TrainConfig::from_toml(&text, &a.out.join("demo-train.toml"))?;
+    }
+    Ok((weights, classes))
 }
 
 /// Runs the demo.
 pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     let data = a.out.join("data");
     let run = a.out.join("run");
-    check_args(&a, &data, &run)?;
+    let (weights, classes) = check_args(&a, &data, &run)?;
     let images = a.out.join("test-images");
     let predict = a.out.join("predict");
-    println!(
-        "mtgrasp demo: simulate {} piles, train a small multi-task network for {} epochs, \
-         then detect, reason, grasp and plan on the held-out scenes (output in {})",
-        a.scenes,
-        a.epochs,
-        a.out.display()
-    );
+    if a.train {
+        println!(
+            "mtgrasp demo --train: simulate {} piles, train a small multi-task network for {} \
+             epochs, then detect, reason, grasp and plan on the held-out scenes (output in {})",
+            a.scenes(),
+            a.epochs,
+            a.out.display()
+        );
+    } else {
+        println!(
+            "mtgrasp demo: simulate {} unseen piles (seed {}), run {} on them (detect, reason, \
+             grasp, plan) and evaluate it (output in {}; `--train` trains a network instead)",
+            a.scenes(),
+            a.seed(),
+            weights.display(),
+            a.out.display()
+        );
+    }
 
     let mut synth: Vec<String> = ["synth", "vmrd", "--kind", "mixed", "--size", "320x240"]
         .map(String::from)
         .to_vec();
-    if a.classes.trim() != "all" {
-        synth.extend(["--classes".into(), a.classes.clone()]);
+    if classes.len() < mtgrasp_data::VMRD_CLASSES.len() {
+        synth.extend(["--classes".into(), classes.join(",")]);
     }
     synth.extend([
         "--scenes".into(),
-        a.scenes.to_string(),
+        a.scenes().to_string(),
         "--seed".into(),
-        a.seed.to_string(),
-        "--out".into(),
-        arg(&data),
+        a.seed().to_string(),
     ]);
+    if !a.train {
+        // every pile is a test pile: the network was trained elsewhere
+        synth.extend(["--test-fraction".into(), "1".into()]);
+    }
+    synth.extend(["--out".into(), arg(&data)]);
     if data.join("synth.json").is_file() || data.join("World").is_dir() {
         synth.push("--resume".into());
     }
     step(&synth)?;
 
-    let config = a.out.join("demo-train.toml");
-    write_atomic_bytes(&config, demo_config(&a, &data, &run)?.as_bytes())?;
-    let mut train = vec!["train".into(), "--config".into(), arg(&config)];
-    if run.join("checkpoints").join("last").is_dir() {
-        train.push("--resume".into());
+    if a.train {
+        let config = a.out.join("demo-train.toml");
+        write_atomic_bytes(&config, demo_config(&a, &data, &run)?.as_bytes())?;
+        let mut train = vec!["train".into(), "--config".into(), arg(&config)];
+        if run.join("checkpoints").join("last").is_dir() {
+            train.push("--resume".into());
+        }
+        step(&train)?;
     }
-    step(&train)?;
 
     // The test images in a folder of their own, for `predict`.
     let ds = Dataset::load_as(&data, DatasetFormat::Vmrd)?;
@@ -214,7 +298,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     step(&[
         "predict".into(),
         "--weights".into(),
-        arg(&run),
+        arg(&weights),
         "--image".into(),
         arg(&images),
         "--target".into(),
@@ -238,13 +322,20 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
         "--skip-classes-without-ground-truth".into(),
     ])?;
 
+    let curves = if a.train {
+        run.join("curves.png")
+    } else {
+        weights
+            .parent()
+            .map_or_else(|| PathBuf::from("curves.png"), |d| d.join("curves.png"))
+    };
     println!(
         "\ndone. Look at:\n  {}/*.png       detections, paired grasps, relations, pick order \
          for \"{target}\"\n  {}/*.plan.json  the pick plans\n  {}      training curves\n  \
          mtgrasp data show {} --sample {} --out gt.png   (the ground truth of a test scene)",
         predict.display(),
         predict.display(),
-        run.join("curves.png").display(),
+        curves.display(),
         data.display(),
         test.first().map_or("00001", String::as_str),
     );
@@ -259,10 +350,12 @@ mod tests {
     fn demo_config_is_a_valid_training_config() {
         let a = DemoArgs {
             out: "o".into(),
-            scenes: 10,
+            train: true,
+            weights: None,
+            scenes: Some(10),
             classes: DEMO_CLASSES.into(),
             epochs: 3,
-            seed: 5,
+            seed: Some(5),
             target: None,
             device: "flex".into(),
         };

@@ -2,6 +2,7 @@
 //! `mtgrasp_infer::predict`.
 
 use clap::Args;
+use mtgrasp_infer::BuiltinModel;
 use mtgrasp_infer::predict::{PredictRequest, predict_images};
 use mtgrasp_scene::{PickPlan, Target};
 use std::path::PathBuf;
@@ -11,9 +12,10 @@ use std::process::ExitCode;
 #[derive(Args)]
 pub struct PredictArgs {
     /// Weights: a `.safetensors` file, a checkpoint folder, or a training output folder
-    /// (its best checkpoint, else its last).
+    /// (its best checkpoint, else its last). Left out, a built-in model of `models/`:
+    /// `cornell` when --depth is given (one object on a table), else `vmrd-sim` (piles).
     #[arg(long, value_name = "DIR_OR_FILE")]
-    pub weights: PathBuf,
+    pub weights: Option<PathBuf>,
     /// An image, or a folder of `.png` / `.jpg` images (any size).
     #[arg(long, value_name = "FILE_OR_DIR")]
     pub image: PathBuf,
@@ -91,8 +93,25 @@ fn print_plan(plan: &PickPlan) {
 /// Runs `mtgrasp predict`.
 pub fn run(a: PredictArgs) -> anyhow::Result<ExitCode> {
     let postprocess = a.thresholds.postprocess();
+    let weights = match a.weights {
+        Some(w) => w,
+        None => {
+            let model = BuiltinModel::for_input(a.depth.is_some());
+            let file = model.weights()?;
+            println!(
+                "no --weights: the built-in model {model} ({}), chosen because {}",
+                file.display(),
+                if a.depth.is_some() {
+                    "--depth is given"
+                } else {
+                    "no --depth is given"
+                }
+            );
+            file
+        }
+    };
     let req = PredictRequest {
-        weights: a.weights,
+        weights,
         image: a.image,
         depth: a.depth,
         target: a.target,

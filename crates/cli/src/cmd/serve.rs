@@ -13,8 +13,9 @@ use std::time::Duration;
 #[derive(Args)]
 pub struct ServeArgs {
     /// Weights: a `.safetensors` file, a checkpoint folder, or a training output folder.
+    /// Left out, the built-in multi-task model `models/vmrd-sim` (piles, colour input).
     #[arg(long, value_name = "DIR_OR_FILE")]
-    pub weights: PathBuf,
+    pub weights: Option<PathBuf>,
     /// Address to listen on (loopback by default; port 0 picks a free port, printed).
     #[arg(long, default_value = "127.0.0.1:8080")]
     pub addr: SocketAddr,
@@ -55,6 +56,18 @@ pub fn run(a: ServeArgs) -> anyhow::Result<ExitCode> {
     if !(a.timeout.is_finite() && a.timeout > 0.0) {
         anyhow::bail!("--timeout must be a positive number of seconds");
     }
+    let weights = match a.weights {
+        Some(w) => w,
+        None => {
+            let model = mtgrasp_infer::BuiltinModel::VmrdSim;
+            let file = model.weights()?;
+            println!(
+                "no --weights: the built-in model {model} ({})",
+                file.display()
+            );
+            file
+        }
+    };
     let postprocess = a.thresholds.postprocess();
     let cfg = ServeConfig {
         addr: a.addr,
@@ -70,7 +83,7 @@ pub fn run(a: ServeArgs) -> anyhow::Result<ExitCode> {
             timeout: Duration::from_secs_f64(a.timeout),
         },
         handle_signals: true,
-        ..ServeConfig::new(a.weights)
+        ..ServeConfig::new(weights)
     };
     let server = mtgrasp_serve::start(cfg)?;
     println!("listening on {}", server.url());
