@@ -16,6 +16,9 @@ name="${1:?usage: models/train.sh cornell|vmrd-sim}"
 bin="${MTGRASP:-target/release/mtgrasp}"
 [ -x "$bin" ] || cargo build --release
 run="runs/model-$name"
+# the revision the run started at (a resumed run keeps the first one)
+mkdir -p runs
+[ -f "$run.revision" ] || git rev-parse HEAD > "$run.revision" 2>/dev/null || true
 resume=()
 [ -d "$run/checkpoints/last" ] && resume=(--resume)
 case "$name" in
@@ -39,5 +42,5 @@ cp "$run/checkpoints/last/model.safetensors" "models/$name/model.safetensors.tmp
 mv "models/$name/model.safetensors.tmp" "models/$name/model.safetensors"
 cp "$run/curves.png" "models/$name/curves.png"
 cp "$run/metrics.csv" "models/$name/metrics.csv"
-git rev-parse HEAD > "models/$name/revision.txt" 2>/dev/null || true
+if [ -f "$run.revision" ]; then cp "$run.revision" "models/$name/revision.txt"; fi
 echo "models/$name/model.safetensors written from $run/checkpoints/last"

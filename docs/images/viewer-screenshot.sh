@@ -2,7 +2,7 @@
 # Makes docs/images/viewer.png: the viewer page (GET /) of `mtgrasp serve` with a VMRD
 # photo, in headless Chromium, as the viewer test drives it (a link /#image=data:...).
 #   docs/images/viewer-screenshot.sh WEIGHTS PHOTO.jpg [TARGET]
-# e.g. docs/images/viewer-screenshot.sh mtgrasp-demo/run ../shared/data/vmrd-photos/01121.jpg box
+# e.g. docs/images/viewer-screenshot.sh models/vmrd-sim ../shared/data/vmrd-photos/01121.jpg box
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 weights=${1:?weights file or run folder}; photo=${2:?a colour photo}; target=${3:-}

@@ -68,6 +68,7 @@ fn default_demo_runs_the_built_in_model_on_unseen_piles() {
         ))
         .stdout(predicate::str::contains("--seed 1001"))
         .stdout(predicate::str::contains("--test-fraction 1"))
+        .stdout(predicate::str::contains("--classes box,banana,apple"))
         .stdout(predicate::str::contains("$ mtgrasp train").not())
         .stdout(predicate::str::contains("mAPg"));
     let test = std::fs::read_to_string(out.join("data/ImageSets/Main/test.txt")).unwrap();
@@ -103,7 +104,11 @@ fn demo_checks_every_argument_before_the_first_scene() {
         "known classes: box, apple",
     );
     fails(&["--train", "--classes", "box,spoon"], "--classes");
-    fails(&["--classes", "box"], "--train");
+    fails(&["--classes", "box,spoon"], "--classes");
+    fails(
+        &["--classes", "box,apple", "--target", "cup"],
+        "known classes: box, apple",
+    );
     fails(&["--train", "--scenes", "1"], "--scenes must be 2");
     fails(&["--scenes", "0"], "--scenes must be 1");
     fails(&["--train", "--epochs", "0"], "train.epochs");

@@ -1,5 +1,5 @@
 //! The models shipped in `models/` are there, load, are what their cards say (the Cornell
-//! one a GD-only RG-D network, the VMRD one a multi-task network over the demo's classes),
+//! one a GD-only RG-D network, the VMRD one a multi-task network over the VMRD class list),
 //! stay within the 25 MB a shipped model may take, and come with their card and curves.
 
 use mtgrasp_infer::BuiltinModel;
@@ -23,10 +23,8 @@ fn every_built_in_model_loads_and_is_what_its_card_says() {
             }
             BuiltinModel::VmrdSim => {
                 assert!(cfg.od.enabled, "{model}: objects and relations");
-                assert_eq!(
-                    cfg.classes.join(","),
-                    "box,banana,apple,cup,screwdriver,tape,bottle,umbrella"
-                );
+                // the VMRD class list (the data set's), trained on piles of 8 of them
+                assert_eq!(cfg.classes, mtgrasp_data::VMRD_CLASSES);
                 assert_eq!(cfg.input.mode, InputMode::Rgb);
             }
         }

@@ -57,9 +57,10 @@ pub struct DemoArgs {
     /// (default 1500, 10% of it for testing).
     #[arg(long)]
     pub scenes: Option<u64>,
-    /// With --train: classes of the simulated objects (comma-separated VMRD class names),
-    /// or `all` for the 31 VMRD classes. Without, the model's classes.
-    #[arg(long, requires = "train", default_value = DEMO_CLASSES)]
+    /// Classes of the simulated objects (comma-separated VMRD class names), or `all` for
+    /// the 31 VMRD classes. The default is the 8 the built-in model was trained on
+    /// (`models/train.sh vmrd-sim` uses the same list) and what --train trains on.
+    #[arg(long, default_value = DEMO_CLASSES)]
     pub classes: String,
     /// With --train: training epochs.
     #[arg(long, requires = "train", default_value_t = 7)]
@@ -162,10 +163,12 @@ fn parse_classes(list: &str) -> anyhow::Result<Vec<String>> {
     Ok(names.iter().map(|c| c.trim().to_string()).collect())
 }
 
-/// The demo's network (built-in unless --weights or --train) and its classes.
+/// The demo's network (built-in unless --weights or --train) and the classes of its piles
+/// (--classes), checked to be the network's.
 fn network(a: &DemoArgs, run: &Path) -> anyhow::Result<(PathBuf, Vec<String>)> {
+    let classes = parse_classes(&a.classes)?;
     if a.train {
-        return Ok((run.to_path_buf(), parse_classes(&a.classes)?));
+        return Ok((run.to_path_buf(), classes));
     }
     let file = match &a.weights {
         Some(w) => mtgrasp_infer::weights::resolve_weights(w).context("--weights")?,
@@ -179,7 +182,13 @@ fn network(a: &DemoArgs, run: &Path) -> anyhow::Result<(PathBuf, Vec<String>)> {
             file.display()
         );
     }
-    Ok((file, info.config.classes))
+    if let Some(c) = classes.iter().find(|c| !info.config.classes.contains(c)) {
+        anyhow::bail!(
+            "--classes: the network {} has no class {c:?}",
+            file.display()
+        );
+    }
+    Ok((file, classes))
 }
 
 /// Checks every argument before the first scene is made, so that a mistake is reported

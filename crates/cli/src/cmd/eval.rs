@@ -369,15 +369,21 @@ fn vmrd_table(r: &VmrdReport) -> String {
         ));
     }
     s.push_str(&format!(
-        "\n  {:<10}{:>8}{:>10}{:>11}\n",
-        "objects", "images", "correct", "IA"
+        "\n  relations by objects per image (detections scoring > {}):\n  {:<10}{:>8}{:>10}{:>11}{:>11}{:>11}\n",
+        o.relation_min_score, "objects", "images", "correct", "OR", "OP", "IA"
     ));
     for c in &rel.by_object_count {
+        let ratio = |a: usize, b: usize| (b > 0).then(|| a as f64 / b as f64);
         s.push_str(&format!(
-            "  {:<10}{:>8}{:>10}{:>11}\n",
+            "  {:<10}{:>8}{:>10}{:>11}{:>11}{:>11}\n",
             c.objects,
             c.images,
             c.images_correct,
+            pct(ratio(c.true_positives, c.ground_truth_pairs)),
+            pct(ratio(
+                c.true_positives,
+                c.true_positives + c.false_positives
+            )),
             pct(c.ia)
         ));
     }
