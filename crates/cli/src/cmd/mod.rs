@@ -52,6 +52,25 @@ pub fn number_f64(s: &str) -> Result<f64, String> {
     number(s, "64-bit float", f64::MAX)
 }
 
+/// The weights `--weights` names, or, left out, the file of the built-in `model`, said on
+/// stdout (with `why` it was chosen, when there was a choice).
+pub fn weights_or_builtin(
+    weights: Option<std::path::PathBuf>,
+    model: mtgrasp_infer::BuiltinModel,
+    why: Option<&str>,
+) -> anyhow::Result<std::path::PathBuf> {
+    if let Some(w) = weights {
+        return Ok(w);
+    }
+    let file = model.weights()?;
+    let why = why.map_or(String::new(), |w| format!(", chosen because {w}"));
+    println!(
+        "no --weights: the built-in model {model} ({}){why}",
+        file.display()
+    );
+    Ok(file)
+}
+
 /// Score above which `predict`, `plan` and `draw` show and plan objects and grasps by
 /// default: Darknet's detection threshold (`-thresh 0.25`). Evaluation uses everything above
 /// 0.01, as the reference does.

@@ -93,23 +93,15 @@ fn print_plan(plan: &PickPlan) {
 /// Runs `mtgrasp predict`.
 pub fn run(a: PredictArgs) -> anyhow::Result<ExitCode> {
     let postprocess = a.thresholds.postprocess();
-    let weights = match a.weights {
-        Some(w) => w,
-        None => {
-            let model = BuiltinModel::for_input(a.depth.is_some());
-            let file = model.weights()?;
-            println!(
-                "no --weights: the built-in model {model} ({}), chosen because {}",
-                file.display(),
-                if a.depth.is_some() {
-                    "--depth is given"
-                } else {
-                    "no --depth is given"
-                }
-            );
-            file
-        }
-    };
+    let weights = crate::cmd::weights_or_builtin(
+        a.weights,
+        BuiltinModel::for_input(a.depth.is_some()),
+        Some(if a.depth.is_some() {
+            "--depth is given"
+        } else {
+            "no --depth is given"
+        }),
+    )?;
     let req = PredictRequest {
         weights,
         image: a.image,

@@ -56,18 +56,8 @@ pub fn run(a: ServeArgs) -> anyhow::Result<ExitCode> {
     if !(a.timeout.is_finite() && a.timeout > 0.0) {
         anyhow::bail!("--timeout must be a positive number of seconds");
     }
-    let weights = match a.weights {
-        Some(w) => w,
-        None => {
-            let model = mtgrasp_infer::BuiltinModel::VmrdSim;
-            let file = model.weights()?;
-            println!(
-                "no --weights: the built-in model {model} ({})",
-                file.display()
-            );
-            file
-        }
-    };
+    let weights =
+        crate::cmd::weights_or_builtin(a.weights, mtgrasp_infer::BuiltinModel::VmrdSim, None)?;
     let postprocess = a.thresholds.postprocess();
     let cfg = ServeConfig {
         addr: a.addr,
