@@ -54,9 +54,11 @@ pub fn write_curves(path: &Path, rows: &[EpochRecord]) -> Result<(), DataError> 
     save_rgb(path, &img)
 }
 
-/// Line colours, cycled.
+/// Line colours, cycled: 12 distinct ones, as many as a multi-task run's loss terms
+/// (total + 11), so that no two curves of one chart share a colour; [`LR_COLOUR`] is
+/// apart from them.
 fn colour(i: usize) -> RGBColor {
-    const C: [RGBColor; 8] = [
+    const C: [RGBColor; 12] = [
         RGBColor(0, 0, 0),
         RGBColor(31, 119, 180),
         RGBColor(255, 127, 14),
@@ -65,9 +67,16 @@ fn colour(i: usize) -> RGBColor {
         RGBColor(148, 103, 189),
         RGBColor(140, 86, 75),
         RGBColor(227, 119, 194),
+        RGBColor(255, 152, 150),
+        RGBColor(188, 189, 34),
+        RGBColor(0, 0, 128),
+        RGBColor(0, 128, 128),
     ];
     C[i % C.len()]
 }
+
+/// The learning-rate curve's colour (cyan, in no chart's palette).
+const LR_COLOUR: RGBColor = RGBColor(23, 190, 207);
 
 /// The epoch axis range: `1..=last` (at least two ticks wide).
 fn epoch_range(rows: &[EpochRecord]) -> std::ops::Range<f64> {
@@ -205,17 +214,16 @@ where
         draw_named_series(&mut chart, name, pts, colour(i + 1), 3, 3)?;
     }
     if let Some(lr0) = rows.first().map(|r| r.lr).filter(|v| *v > 0.0) {
-        let orange = RGBColor(230, 140, 30);
         let pts: Vec<(f64, f64)> = rows
             .iter()
             .map(|r| (r.epoch as f64, (r.lr / lr0).clamp(0.0, 1.0)))
             .collect();
         chart
-            .draw_series(LineSeries::new(pts, orange.stroke_width(2)))
+            .draw_series(LineSeries::new(pts, LR_COLOUR.stroke_width(2)))
             .map_err(err)?
             .label("lr / initial lr")
             .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 18, y)], orange.stroke_width(1))
+                PathElement::new(vec![(x, y), (x + 18, y)], LR_COLOUR.stroke_width(1))
             });
     }
     draw_legend(&mut chart, SeriesLabelPosition::LowerRight)
