@@ -25,8 +25,10 @@
 //! the depth is a robust statistic over the rectangle: the `depth_percentile` (the median
 //! by default) of the valid depths inside its central part (the middle
 //! `centre_fraction` of the opening times the full jaw size, which lies on the object
-//! rather than beside it), plus `depth_offset_m` (how far below the surface the finger
-//! tips close). A rectangle without a single valid depth is an error.
+//! rather than beside it). The rectangle is back-projected at that depth (its opening and
+//! jaw are sizes on the surface), and the pose's position lies `depth_offset_m` beyond
+//! the surface along the approach (how far past the surface the finger tips close). A
+//! rectangle without a single valid depth is an error.
 //!
 //! Small fixed-size 3-D algebra is done with `glam`'s `f64` types.
 
@@ -113,7 +115,7 @@ pub struct GraspDepthConfig {
     pub centre_fraction: f64,
     /// Which percentile of the valid depths, in `[0, 1]` (0.5 = median). Default 0.5.
     pub depth_percentile: f64,
-    /// Metres added to that depth: how far past the surface the finger tips close.
+    /// How far past the surface, along the approach, the finger tips close, metres.
     /// Default 0.
     pub depth_offset_m: f64,
 }
@@ -323,6 +325,10 @@ pub fn grasp_pose(
             "grasp depth {d} m is not in front of the camera"
         )));
     }
+    // The rectangle lies on the surface: its centre, opening and jaw are back-projected at
+    // the surface depth, and the tips go `depth_offset_m` further along the approach (not
+    // along the centre pixel's ray, which off the optical axis would shift them sideways).
+    let d = surface;
     let rect = GraspRect {
         angle: wrap_half_pi(rect.angle),
         ..*rect
@@ -343,6 +349,7 @@ pub fn grasp_pose(
             "the grasp's opening has no direction".into(),
         ));
     }
+    let centre = centre + approach * cfg.depth_offset_m;
     let camera = frame_pose(centre, closing, approach);
     let robot = camera_to_robot.map(|t| {
         let m = matrix(t);
@@ -425,6 +432,30 @@ mod tests {
         let g = grasp_pose(&rect, &view(&data), &K, &cfg, None).unwrap();
         assert!((g.camera.position[2] - 0.57).abs() < 1e-6);
         assert!((g.surface_depth_m - 0.55).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_depth_offset_moves_the_tips_along_the_approach_and_keeps_the_sizes() {
+        // Off the optical axis, the tips go straight along the approach (camera z): the
+        // same x, y as the surface point, and the opening is measured on the surface.
+        let data = flat(0.5);
+        let rect = GraspRect::new(500.0, 100.0, 61.5, 20.0, 0.3);
+        let at = |offset: f64| {
+            let cfg = GraspDepthConfig {
+                depth_offset_m: offset,
+                ..GraspDepthConfig::default()
+            };
+            grasp_pose(&rect, &view(&data), &K, &cfg, None).unwrap()
+        };
+        let (surface, deep) = (at(0.0), at(0.03));
+        let (p, q) = (surface.camera.position, deep.camera.position);
+        assert!(
+            (q[0] - p[0]).abs() < 1e-12 && (q[1] - p[1]).abs() < 1e-12,
+            "{p:?} {q:?}"
+        );
+        assert!((q[2] - p[2] - 0.03).abs() < 1e-12);
+        assert!((deep.opening_m - surface.opening_m).abs() < 1e-12);
+        assert!((surface.opening_m - 61.5 * 0.5 / 615.0).abs() < 1e-9);
     }
 
     #[test]

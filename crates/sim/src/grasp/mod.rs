@@ -196,7 +196,8 @@ pub enum GraspKind {
     Antipodal,
     /// A flat object pinched at an exposed edge: the pad at `centre - d * opening / 2`
     /// rests on its top, the one at `centre + d * opening / 2` goes down beside the edge
-    /// (`centre[2]` is that finger's tip height, `surface_height` the top it rests on).
+    /// (`centre[2]` is that finger's tip height, `surface_height` the sheet's top at the
+    /// edge).
     Pinch,
 }
 

@@ -15,8 +15,11 @@
 //! 3. the space between the pads holds nothing but the sheet, and the palm is free.
 //!
 //! The rectangle's opening is `bite + outer_gap` (the distance between the pads), its
-//! centre between them; [`super::Grasp3d::surface_height`] is the sheet's top under the
-//! inner pad.
+//! centre between them; [`super::Grasp3d::surface_height`] is the sheet's top at its edge,
+//! where the camera sees the rectangle. A sheet often lies tilted on what it covers, so
+//! the pads' footprints are sampled, not only their middles: the inner pad rests on the
+//! highest point under it (where a guarded descent stops), and the palm stays above the
+//! highest point between the pads.
 
 use super::{Grasp3d, GraspConfig, GraspKind, GripperConfig, Verdict, angle_mod_pi};
 use crate::camera::Camera;
@@ -66,6 +69,35 @@ fn floor_under(pile: &PlacedPile, x: f32, y: f32) -> Option<(f32, usize)> {
     best
 }
 
+/// The highest surface under the footprint of a pad centred at `(c.x, c.y)`, `half_along`
+/// along the horizontal unit `along` and `half_across` across it (`None`: nothing under
+/// it). Sampled on a 3 x 5 grid with the corners, so a tilted flat face (the highest point
+/// of a plane over a rectangle is a corner) is met where a guarded pad would meet it, not
+/// only under the pad's middle.
+fn highest_under(
+    pile: &PlacedPile,
+    c: Vec3,
+    along: Vec3,
+    half_along: f32,
+    half_across: f32,
+) -> Option<(f32, usize)> {
+    let across = Vec3::Z.cross(along);
+    let mut best: Option<(f32, usize)> = None;
+    for i in 0..3 {
+        for j in 0..5 {
+            let a = (i as f32 - 1.0) * half_along;
+            let b = (j as f32 * 0.5 - 1.0) * half_across;
+            let q = c + along * a + across * b;
+            if let Some(f) = floor_under(pile, q.x, q.y)
+                && best.is_none_or(|b| f.0 > b.0)
+            {
+                best = Some(f);
+            }
+        }
+    }
+    best
+}
+
 /// The pinch at the edge of `object` nearest the seen surface point `surface`, checked
 /// (see the module doc).
 pub fn evaluate(pile: &PlacedPile, object: usize, surface: Vec3, g: &GripperConfig) -> Grasp3d {
@@ -105,7 +137,9 @@ pub fn evaluate(pile: &PlacedPile, object: usize, surface: Vec3, g: &GripperConf
         angle,
         opening,
         width: PINCH_BITE,
-        surface_height: surface.z,
+        // The sheet's top at its edge: where the camera sees the rectangle (a tilted
+        // sheet's top under the inner pad may lie higher or lower).
+        surface_height: edge.z,
         verdict: Verdict::Missed,
         kind: GraspKind::Pinch,
     };
@@ -115,16 +149,18 @@ pub fn evaluate(pile: &PlacedPile, object: usize, surface: Vec3, g: &GripperConf
     let thickness = hi.z - lo.z;
     // The inner pad's landing point: the sheet must be what it meets first.
     let inner = edge - n * (PINCH_BITE + 0.5 * g.finger_thickness);
-    let Some((rest, hit)) = floor_under(pile, inner.x, inner.y) else {
+    let Some((rest, hit)) =
+        highest_under(pile, inner, n, 0.5 * g.finger_thickness, 0.5 * g.jaw_size)
+    else {
         return out;
     };
     if hit != object {
         out.verdict = Verdict::FingerCollision;
         return out;
     }
-    out.surface_height = rest;
     let outer = edge + n * (PINCH_OUTER_GAP + 0.5 * g.finger_thickness);
-    let below = floor_under(pile, outer.x, outer.y).map_or(0.0, |f| f.0);
+    let below = highest_under(pile, outer, n, 0.5 * g.finger_thickness, 0.5 * g.jaw_size)
+        .map_or(0.0, |f| f.0);
     let tip = below.max(0.0) + g.table_clearance.max(0.0003);
     out.centre[2] = tip;
     if tip > rest - 0.5 * thickness.max(0.002) {
@@ -141,18 +177,26 @@ pub fn evaluate(pile: &PlacedPile, object: usize, surface: Vec3, g: &GripperConf
 
 /// The gripper's boxes of a pinch: `(inner finger, outer finger, between, palm)`, each as
 /// `(pose, half extents)`.
-fn pinch_boxes(g3: &Grasp3d, g: &GripperConfig, top: f32) -> [(Pose3, Vec3); 4] {
+/// `rest` is the highest point under the inner pad (where its guarded descent stops),
+/// `between` the highest point between the pads (the palm stays above both).
+fn pinch_boxes(
+    g3: &Grasp3d,
+    g: &GripperConfig,
+    top: f32,
+    rest: f32,
+    between: f32,
+) -> [(Pose3, Vec3); 4] {
     let d = g3.closing_dir();
     let rot = Quat::from_rotation_z(g3.angle);
     let tip = g3.centre[2];
-    let rest = g3.surface_height + 0.0005;
+    let rest = rest + 0.0005;
     let c = Vec3::new(g3.centre[0], g3.centre[1], 0.0);
     let top = top.max(tip + g.finger_length + 0.01);
     let span = |lo: f32, hi: f32| ((lo + hi) * 0.5, ((hi - lo) * 0.5).max(1e-4));
     let off = g3.opening * 0.5 + g.finger_thickness * 0.5;
     let (zi, hi_) = span(rest, top);
     let (zo, ho) = span(tip, top);
-    let palm_from = (tip + g.finger_length).max(rest + 0.005);
+    let palm_from = (tip + g.finger_length).max(rest.max(between) + 0.005);
     let (zb, hb) = span(tip, palm_from);
     let (zp, hp) = span(palm_from, top);
     let at = |p: Vec3| Pose3::from_parts(p, rot);
@@ -168,7 +212,21 @@ fn pinch_boxes(g3: &Grasp3d, g: &GripperConfig, top: f32) -> [(Pose3, Vec3); 4] 
 
 /// Checks 1-3 of the module doc with parry intersection tests.
 fn collisions(pile: &PlacedPile, g3: &Grasp3d, g: &GripperConfig) -> Verdict {
-    super::boxes_clear(pile, g3.object, &pinch_boxes(g3, g, pile.top() + 0.01))
+    let d = g3.closing_dir();
+    let c = Vec3::from_array(g3.centre);
+    // The inner pad stops on the highest point under it; the sheet may also rise between
+    // the pads (an edge lying lower than the sheet's middle): the palm stays above both.
+    let inner = c - d * (0.5 * (g3.opening + g.finger_thickness));
+    let under = |at: Vec3, half_along: f32| {
+        highest_under(pile, at, d, half_along, 0.5 * g.jaw_size).map_or(0.0, |f| f.0)
+    };
+    let rest = under(inner, 0.5 * g.finger_thickness);
+    let between = under(c, 0.5 * g3.opening);
+    super::boxes_clear(
+        pile,
+        g3.object,
+        &pinch_boxes(g3, g, pile.top() + 0.01, rest, between),
+    )
 }
 
 /// Re-checks a kept pinch from its stored fields: it fits the gripper, the sheet is under

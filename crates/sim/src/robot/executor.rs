@@ -13,7 +13,8 @@
 //! 2. **Closing**: each finger moves inward along the closing axis, `close_step` per step,
 //!    until its pad face meets an object (a contact whose normal is within 45 deg of the
 //!    closing direction) or the fingers meet (closed on air). A finger resting on an
-//!    object's top slides over it.
+//!    object's top slides over it and keeps touching it (lowered or raised with the
+//!    surface, as a compliant finger pressing on a tilted sheet).
 //! 3. **Grip**: both pads pressing on the same object with contact normals inside the
 //!    friction cone (`atan` of the smaller of pad and object friction) about the closing
 //!    axis hold it (antipodal); so does a pad pressing on a sheet's edge while the other
@@ -113,11 +114,57 @@ fn contacts(
         if c.cmplt(aabb.mins - Vec3::splat(r)).any() || c.cmpgt(aabb.maxs + Vec3::splat(r)).any() {
             continue;
         }
-        if let Ok(Some(k)) = query::contact(pose, shape, col.position(), col.shape(), prediction) {
+        // parry's box-box contact reports a pair once its separating-axis bound is within
+        // `prediction`, which for boxes meeting corner to corner can be millimetres short
+        // of their real distance: only the pairs that are really that close count.
+        if let Ok(Some(k)) = query::contact(pose, shape, col.position(), col.shape(), prediction)
+            && k.dist <= prediction
+        {
             out.push((i, k));
         }
     }
     out
+}
+
+/// The depth of finger `i` (resting on a top, see [`execute`]'s closing) after it moved
+/// inward: it keeps touching the surface under it, lowered while nothing is within
+/// `touch_distance` and raised out of a surface that rises under it, `move_step` at a
+/// time, never past `travel` (its commanded depth) and at most 50 steps either way. A
+/// compliant finger pressing down on a tilted sheet does the same.
+fn follow_surface(
+    world: &PileWorld,
+    colliders: &[(ColliderHandle, usize)],
+    f: &Fingers,
+    i: usize,
+    shape: &Cuboid,
+    robot: &RobotConfig,
+    travel: f32,
+) -> f32 {
+    let touching = |down: f32| {
+        let pose = f.pose(i, down, f.inward[i]);
+        let cs = contacts(world, colliders, &pose, shape, robot.touch_distance);
+        (!cs.is_empty(), cs.iter().any(|(_, c)| c.dist < 0.0))
+    };
+    let mut down = f.down[i];
+    let (touch, inside) = touching(down);
+    if inside {
+        for _ in 0..50 {
+            let up = down - robot.move_step;
+            down = up;
+            if !touching(up).1 {
+                break;
+            }
+        }
+    } else if !touch {
+        for _ in 0..50 {
+            let next = (down + robot.move_step).min(travel);
+            if next <= down || touching(next).0 {
+                break;
+            }
+            down = next;
+        }
+    }
+    down
 }
 
 /// Executes `cmd` on the pile `models` at `poses` (see the module doc): returns what came
@@ -249,6 +296,9 @@ pub fn execute(
                 continue;
             }
             f.inward[i] = cand;
+            if blocked[i] {
+                f.down[i] = follow_surface(&world, &colliders, &f, i, &shape, robot, travel);
+            }
             if cand >= max_in {
                 done[i] = true;
             }

@@ -226,9 +226,10 @@ fn orthonormal(
 /// `camera` in the z-depth image `depth` (metres, row-major, 0 = no reading), with the
 /// metric pose it came from. The pose is [`grasp_pose`]'s in the robot (world) frame with
 /// the median depth over the rectangle's central half and the fingertips
-/// `descend_depth` past it. The command is top-down: approach `-z`, the pose's closing
-/// axis projected onto the table plane, the tip raised to `table_clearance` when lower;
-/// the opening is clamped to the gripper's.
+/// `descend_depth` past it. The command is top-down: approach `-z`, the fingertips
+/// `descend_depth` straight below the seen surface point, the pose's closing axis
+/// projected onto the table plane, the tip raised to `table_clearance` when lower; the
+/// opening is clamped to the gripper's.
 pub fn command_from_rect(
     rect: &GraspRect,
     depth: &[f32],
@@ -254,7 +255,10 @@ pub fn command_from_rect(
     // The simulated robot grasps top-down, as the labels assume: the approach is the
     // world's -z (the camera looks within a few degrees of straight down) and the closing
     // axis the pose's, projected onto the table plane.
-    let mut p = f(world.position);
+    // The tips go `descend_depth` straight down from the seen surface point (the pose's
+    // position less its offset along the camera's approach), as a top-down gripper moves.
+    let mut p = f(world.position) - f(world.approach) * robot.descend_depth;
+    p.z -= robot.descend_depth;
     let x = f(world.closing_axis).with_z(0.0).normalize_or_zero();
     if x == Vec3::ZERO {
         return Err(SimError::invalid("the grasp closes along the vertical"));
