@@ -116,9 +116,11 @@ fn contacts(
         }
         // parry's box-box contact reports a pair once its separating-axis bound is within
         // `prediction`, which for boxes meeting corner to corner can be millimetres short
-        // of their real distance: only the pairs that are really that close count.
+        // of their distance, and its `dist` is itself approximate: only the pairs that
+        // parry's exact distance query puts that close count.
         if let Ok(Some(k)) = query::contact(pose, shape, col.position(), col.shape(), prediction)
-            && k.dist <= prediction
+            && query::distance(pose, shape, col.position(), col.shape())
+                .is_ok_and(|d| d.distance <= prediction)
         {
             out.push((i, k));
         }
@@ -529,6 +531,157 @@ mod tests {
             GripperCommand::top_down([0.0, 0.0, 0.001], std::f32::consts::FRAC_PI_2, 0.075);
         let e = run(std::slice::from_ref(&m), &poses, across);
         assert_ne!(e.outcome, GraspOutcome::Lifted, "{e:?}");
+    }
+
+    /// A notebook propped up on a block along one long edge, the other on the table, as
+    /// covers lie on what they hide: settled poses and the block.
+    fn propped_notebook() -> (Vec<ObjectModel>, Vec<Pose3>) {
+        use mtgrasp_data::{VMRD_CLASSES, class_index};
+        let c = class_index(&VMRD_CLASSES, "notebook").unwrap();
+        let m = crate::library::generate(c, &mut crate::rng::pile_rng(3, 0, 0, 0)).unwrap();
+        let (lo, hi) = m.local_aabb();
+        let w = hi.y - lo.y;
+        let models = vec![block(0.05, 0.005, 0.015), m];
+        let tilt = (0.03f32 / (0.6 * w)).asin();
+        let poses = vec![
+            Pose3::from_translation(Vec3::new(0.0, 0.1 * w, 0.015)),
+            Pose3::from_parts(
+                Vec3::new(0.0, 0.0, 0.5 * 0.03 + 0.01),
+                Quat::from_rotation_x(tilt),
+            ),
+        ];
+        let mut world = PileWorld::new(&models, &poses, &PhysicsConfig::default()).unwrap();
+        world.settle();
+        (models, world.poses())
+    }
+
+    #[test]
+    fn a_notebook_propped_on_a_block_is_pinched_at_either_long_edge() {
+        use crate::grasp::{GripperConfig, Verdict, pinch};
+        use crate::placed::PlacedPile;
+        let (models, poses) = propped_notebook();
+        let placed = PlacedPile::new(&models, &poses).unwrap();
+        let (lo, hi) = models[1].local_aabb();
+        let robot = RobotConfig::default();
+        let g = GripperConfig {
+            max_opening: robot.max_opening,
+            jaw_size: robot.jaw_size,
+            finger_thickness: robot.finger_thickness,
+            finger_length: robot.finger_length,
+            ..GripperConfig::default()
+        };
+        // The raised edge (the sheet falls away inward: the finger resting on it climbs
+        // while closing) and the edge on the table (the sheet rises inward: the resting
+        // finger must follow it down to still touch it when the other pushes the edge).
+        for (edge_y, raised) in [(hi.y - 0.004, true), (lo.y + 0.004, false)] {
+            let surface = placed.poses[1].transform_point(Vec3::new(0.3 * lo.x, edge_y, hi.z));
+            assert_eq!(surface.z > 0.03, raised, "{surface:?}");
+            let label = pinch::evaluate(&placed, 1, surface, &g);
+            assert_eq!(label.verdict, Verdict::Ok, "{label:?}");
+            // The robot's command for it: tips `descend_depth` below the seen edge.
+            let cmd = GripperCommand::top_down(
+                [
+                    label.centre[0],
+                    label.centre[1],
+                    (label.surface_height - robot.descend_depth).max(robot.table_clearance),
+                ],
+                label.angle,
+                label.opening,
+            );
+            let e = run(&models, &poses, cmd);
+            assert_eq!(e.outcome, GraspOutcome::Lifted, "raised {raised}: {e:?}");
+            assert_eq!(e.lifted, Some(1));
+        }
+    }
+
+    #[test]
+    fn a_tape_is_lifted_by_its_wall_all_around_the_ring() {
+        use crate::grasp::{GripperConfig, Verdict, evaluate};
+        use crate::placed::PlacedPile;
+        use mtgrasp_data::{VMRD_CLASSES, class_index};
+        let c = class_index(&VMRD_CLASSES, "tape").unwrap();
+        let m = crate::library::generate(c, &mut crate::rng::pile_rng(1, 1, 0, 0)).unwrap();
+        let (lo, hi) = m.local_aabb();
+        let models = vec![m];
+        let poses = vec![Pose3::from_translation(Vec3::new(0.0, 0.0, -lo.z))];
+        let placed = PlacedPile::new(&models, &poses).unwrap();
+        let robot = RobotConfig::default();
+        let g = GripperConfig {
+            max_opening: robot.max_opening,
+            jaw_size: robot.jaw_size,
+            finger_thickness: robot.finger_thickness,
+            finger_length: robot.finger_length,
+            grasp_depth: robot.descend_depth,
+            max_grasp_depth: robot.descend_depth,
+            ..GripperConfig::default()
+        };
+        // Radial grasps on the wall at 16 places, on and between the ring's 12 segments:
+        // the finger in the hole passes the segments' corners a few millimetres away,
+        // which must not count as touching them.
+        let mut lifted = 0;
+        for k in 0..16 {
+            let a = k as f32 / 16.0 * std::f32::consts::TAU;
+            let r = hi.x - 0.004;
+            let top = placed
+                .ray_object(0, Vec3::new(r * a.cos(), r * a.sin(), 1.0), -Vec3::Z, 2.0)
+                .map(|(t, _)| Vec3::new(r * a.cos(), r * a.sin(), 1.0 - t))
+                .unwrap();
+            let label = evaluate(&placed, 0, top, a, &g);
+            assert_eq!(label.verdict, Verdict::Ok, "{k}: {label:?}");
+            let cmd = GripperCommand::top_down(
+                [
+                    label.centre[0],
+                    label.centre[1],
+                    (top.z - robot.descend_depth).max(robot.table_clearance),
+                ],
+                a,
+                label.opening,
+            );
+            let e = run(&models, &poses, cmd);
+            assert_eq!(e.outcome, GraspOutcome::Lifted, "{k}: {e:?}");
+            lifted += 1;
+        }
+        assert_eq!(lifted, 16);
+    }
+
+    #[test]
+    fn only_objects_within_the_touch_distance_are_touched() {
+        // A tilted, turned block and a finger at many poses around it: every pair that
+        // `contacts` reports is really that close (parry's own distance query), however
+        // the boxes meet (parry's box-box contact reports corner-to-corner pairs from
+        // its separating-axis bound, millimetres short of their distance).
+        let models = vec![block(0.02, 0.012, 0.008)];
+        let rot = Quat::from_rotation_z(0.5) * Quat::from_rotation_x(0.35);
+        let poses = vec![Pose3::from_parts(Vec3::new(0.0, 0.0, 0.03), rot)];
+        let world = PileWorld::new(&models, &poses, &PhysicsConfig::default()).unwrap();
+        let colliders = object_colliders(&world);
+        let shape = Cuboid::new(Vec3::new(0.004, 0.01, 0.025));
+        let col = world.physics().colliders.get(colliders[0].0).unwrap();
+        let prediction = 0.0005;
+        let mut rng = crate::rng::pile_rng(5, 0, 0, 0);
+        let mut reported = 0;
+        for _ in 0..20_000 {
+            use rand::RngExt;
+            let p = Vec3::new(
+                rng.random_range(-0.06..0.06),
+                rng.random_range(-0.06..0.06),
+                rng.random_range(0.0..0.09),
+            );
+            let q = Quat::from_rotation_z(rng.random_range(0.0..3.2));
+            let pose = Pose3::from_parts(p, q);
+            let got = contacts(&world, &colliders, &pose, &shape, prediction);
+            let dist = query::distance(&pose, &shape, col.position(), col.shape())
+                .unwrap()
+                .distance;
+            // (The two queries agree to about 10 micrometres at the boundary.)
+            if !got.is_empty() {
+                assert!(dist <= prediction + 1e-5, "{pose:?}: {dist} {got:?}");
+            } else {
+                assert!(dist >= prediction - 1e-5, "{pose:?}: {dist}");
+            }
+            reported += got.len();
+        }
+        assert!(reported > 0);
     }
 
     #[test]
