@@ -29,7 +29,8 @@
 //! Piles come from [`crate::generate_pile`] with the bench's gripper (labels and robot
 //! share its opening); a drawn pile is redrawn (the next pile index, bounded) when it
 //! did not settle, misses its kind, holds an object that fits the gripper in no
-//! direction and cannot be pinched, or gives no target whose class is unique in it.
+//! direction and cannot be pinched or grasped across a wall from above (a cup on its
+//! side: [`fits_gripper`]), or gives no target whose class is unique in it.
 
 mod table;
 mod trial;
@@ -365,12 +366,23 @@ impl Perception for Oracle {
     }
 }
 
-/// Whether the gripper can take an object of this model at all: some horizontal extent
-/// fits the opening with clearance, it is pinched at its edge, or it is hollow (cup, tape:
-/// grasped across its wall).
-pub fn fits_gripper(model: &crate::library::ObjectModel, max_opening: f32, clearance: f32) -> bool {
-    // Pinched at the edge, or grasped across the wall with a finger inside.
-    if is_pinchable(model) || ["cup", "tape"].contains(&model.class_name()) {
+/// Whether a top-down gripper can take an object of this model, lying at `pose`, at all:
+/// some horizontal extent fits the opening with clearance, it is pinched at its edge, or
+/// it is a tape (grasped across its wall lying flat, across its width on its edge) or an
+/// upright cup (across its wall with a finger inside; a cup on its side or upside down is
+/// wider than the gripper every way and offers no wall from above).
+pub fn fits_gripper(
+    model: &crate::library::ObjectModel,
+    pose: &rapier3d::math::Pose3,
+    max_opening: f32,
+    clearance: f32,
+) -> bool {
+    if is_pinchable(model) || model.class_name() == "tape" {
+        return true;
+    }
+    // The cup's mouth is its local +z; upright within 30 degrees.
+    let upright = (pose.rotation * rapier3d::math::Vec3::Z).z > 30f32.to_radians().cos();
+    if model.class_name() == "cup" && upright {
         return true;
     }
     let (lo, hi) = model.local_aabb();
@@ -445,6 +457,32 @@ mod tests {
                 a.target_class
             );
         }
+    }
+
+    #[test]
+    fn a_cup_fits_the_gripper_upright_only() {
+        use mtgrasp_data::{VMRD_CLASSES, class_index};
+        use rapier3d::glamx::Quat;
+        use rapier3d::math::{Pose3, Vec3};
+        let c = class_index(&VMRD_CLASSES, "cup").unwrap();
+        let cup = crate::library::generate(c, &mut crate::rng::pile_rng(2, 0, 0, 0)).unwrap();
+        let at = |q: Quat| Pose3::from_parts(Vec3::ZERO, q);
+        let fits = |q: Quat| fits_gripper(&cup, &at(q), 0.075, 0.004);
+        assert!(fits(Quat::IDENTITY));
+        assert!(fits(Quat::from_rotation_x(0.3)), "leaning a little");
+        assert!(
+            !fits(Quat::from_rotation_x(std::f32::consts::FRAC_PI_2)),
+            "on its side"
+        );
+        assert!(
+            !fits(Quat::from_rotation_x(std::f32::consts::PI)),
+            "upside down"
+        );
+        // A tape fits any way (its wall lying flat, its width on its edge).
+        let t = class_index(&VMRD_CLASSES, "tape").unwrap();
+        let tape = crate::library::generate(t, &mut crate::rng::pile_rng(2, 0, 0, 0)).unwrap();
+        let side = at(Quat::from_rotation_x(std::f32::consts::FRAC_PI_2));
+        assert!(fits_gripper(&tape, &side, 0.075, 0.004));
     }
 
     #[test]

@@ -166,10 +166,12 @@ fn draw_pile(cfg: &BenchConfig, spec: &TrialSpec) -> Result<(PileState, u64, usi
         if !s.settled || !s.kind_satisfied || s.objects.len() != spec.objects as usize {
             continue;
         }
+        let poses = s.poses()?;
         if !s
             .objects
             .iter()
-            .all(|o| fits_gripper(&o.model, g.max_opening, g.clearance))
+            .zip(&poses)
+            .all(|(o, p)| fits_gripper(&o.model, p, g.max_opening, g.clearance))
         {
             continue;
         }
