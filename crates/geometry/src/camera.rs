@@ -319,21 +319,20 @@ pub fn grasp_pose(
         validate_transform(t)?;
     }
     let (surface, pixels) = rect_depth(rect, depth, cfg)?;
-    let d = surface + cfg.depth_offset_m;
-    if d <= 0.0 {
+    let tips = surface + cfg.depth_offset_m;
+    if tips <= 0.0 {
         return Err(GeometryError::Invalid(format!(
-            "grasp depth {d} m is not in front of the camera"
+            "grasp depth {tips} m is not in front of the camera"
         )));
     }
-    // The rectangle lies on the surface: its centre, opening and jaw are back-projected at
-    // the surface depth, and the tips go `depth_offset_m` further along the approach (not
-    // along the centre pixel's ray, which off the optical axis would shift them sideways).
-    let d = surface;
     let rect = GraspRect {
         angle: wrap_half_pi(rect.angle),
         ..*rect
     };
-    let point = |u: f64, v: f64| DVec3::from_array(k.back_project(u, v, d));
+    // The rectangle lies on the surface: its centre, opening and jaw are back-projected at
+    // the surface depth, and the tips go `depth_offset_m` further along the approach (not
+    // along the centre pixel's ray, which off the optical axis would shift them sideways).
+    let point = |u: f64, v: f64| DVec3::from_array(k.back_project(u, v, surface));
     let centre = point(rect.cx, rect.cy);
     let (c, s) = (rect.angle.cos(), rect.angle.sin());
     let (hw, hh) = (0.5 * rect.width, 0.5 * rect.height);

@@ -24,3 +24,10 @@ pub(crate) fn block_with(half_extents: [f32; 3], material: Material) -> ObjectMo
 pub(crate) fn block(hx: f32, hy: f32, hz: f32) -> ObjectModel {
     block_with([hx, hy, hz], Material::matte([0.5; 3], 1))
 }
+
+/// The notebook of the library's generator at a fixed seed (wider than a 75 mm gripper).
+pub(crate) fn notebook() -> ObjectModel {
+    use mtgrasp_data::{VMRD_CLASSES, class_index};
+    let c = class_index(&VMRD_CLASSES, "notebook").unwrap();
+    crate::library::generate(c, &mut crate::rng::pile_rng(3, 0, 0, 0)).unwrap()
+}

@@ -170,10 +170,7 @@ impl BenchConfig {
         let mut pile = PileConfig::default();
         pile.camera.intrinsics = Intrinsics::realsense_d435(width, height);
         pile.classes = Some(class_indices(&DEFAULT_CLASSES)?);
-        pile.grasps.gripper.max_opening = robot.max_opening;
-        pile.grasps.gripper.jaw_size = robot.jaw_size;
-        pile.grasps.gripper.finger_thickness = robot.finger_thickness;
-        pile.grasps.gripper.finger_length = robot.finger_length;
+        pile.grasps.gripper = robot.label_gripper(pile.grasps.gripper);
         // 4 mm free on each side of the object: a 75 mm gripper takes 67 mm objects.
         pile.grasps.gripper.clearance = 0.004;
         // More candidates than the data sets use: the oracle needs a grasp on everything

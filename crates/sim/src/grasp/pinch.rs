@@ -98,6 +98,11 @@ fn highest_under(
     best
 }
 
+/// [`highest_under`] a finger pad at `at` of a gripper closing along `d`.
+fn under_pad(pile: &PlacedPile, at: Vec3, d: Vec3, g: &GripperConfig) -> Option<(f32, usize)> {
+    highest_under(pile, at, d, 0.5 * g.finger_thickness, 0.5 * g.jaw_size)
+}
+
 /// The pinch at the edge of `object` nearest the seen surface point `surface`, checked
 /// (see the module doc).
 pub fn evaluate(pile: &PlacedPile, object: usize, surface: Vec3, g: &GripperConfig) -> Grasp3d {
@@ -149,9 +154,7 @@ pub fn evaluate(pile: &PlacedPile, object: usize, surface: Vec3, g: &GripperConf
     let thickness = hi.z - lo.z;
     // The inner pad's landing point: the sheet must be what it meets first.
     let inner = edge - n * (PINCH_BITE + 0.5 * g.finger_thickness);
-    let Some((rest, hit)) =
-        highest_under(pile, inner, n, 0.5 * g.finger_thickness, 0.5 * g.jaw_size)
-    else {
+    let Some((rest, hit)) = under_pad(pile, inner, n, g) else {
         return out;
     };
     if hit != object {
@@ -159,8 +162,7 @@ pub fn evaluate(pile: &PlacedPile, object: usize, surface: Vec3, g: &GripperConf
         return out;
     }
     let outer = edge + n * (PINCH_OUTER_GAP + 0.5 * g.finger_thickness);
-    let below = highest_under(pile, outer, n, 0.5 * g.finger_thickness, 0.5 * g.jaw_size)
-        .map_or(0.0, |f| f.0);
+    let below = under_pad(pile, outer, n, g).map_or(0.0, |f| f.0);
     let tip = below.max(0.0) + g.table_clearance.max(0.0003);
     out.centre[2] = tip;
     if tip > rest - 0.5 * thickness.max(0.002) {
@@ -171,7 +173,7 @@ pub fn evaluate(pile: &PlacedPile, object: usize, surface: Vec3, g: &GripperConf
         out.verdict = Verdict::BadWidth;
         return out;
     }
-    out.verdict = collisions(pile, &out, g);
+    out.verdict = collisions(pile, &out, g, rest);
     out
 }
 
@@ -210,18 +212,20 @@ fn pinch_boxes(
     ]
 }
 
-/// Checks 1-3 of the module doc with parry intersection tests.
-fn collisions(pile: &PlacedPile, g3: &Grasp3d, g: &GripperConfig) -> Verdict {
-    let d = g3.closing_dir();
+/// Checks 1-3 of the module doc with parry intersection tests; `rest` is the highest
+/// point under the inner pad ([`under_pad`]), where its guarded descent stops.
+fn collisions(pile: &PlacedPile, g3: &Grasp3d, g: &GripperConfig, rest: f32) -> Verdict {
+    // The sheet may also rise between the pads (an edge lying lower than the sheet's
+    // middle): the palm stays above it there too.
     let c = Vec3::from_array(g3.centre);
-    // The inner pad stops on the highest point under it; the sheet may also rise between
-    // the pads (an edge lying lower than the sheet's middle): the palm stays above both.
-    let inner = c - d * (0.5 * (g3.opening + g.finger_thickness));
-    let under = |at: Vec3, half_along: f32| {
-        highest_under(pile, at, d, half_along, 0.5 * g.jaw_size).map_or(0.0, |f| f.0)
-    };
-    let rest = under(inner, 0.5 * g.finger_thickness);
-    let between = under(c, 0.5 * g3.opening);
+    let between = highest_under(
+        pile,
+        c,
+        g3.closing_dir(),
+        0.5 * g3.opening,
+        0.5 * g.jaw_size,
+    )
+    .map_or(0.0, |f| f.0);
     super::boxes_clear(
         pile,
         g3.object,
@@ -241,7 +245,8 @@ pub fn verify(pile: &PlacedPile, g3: &Grasp3d, g: &GripperConfig) -> Verdict {
         Some((_, o)) if o == g3.object => {}
         _ => return Verdict::Missed,
     }
-    collisions(pile, g3, g)
+    let rest = under_pad(pile, inner, d, g).map_or(0.0, |f| f.0);
+    collisions(pile, g3, g, rest)
 }
 
 /// Pinch candidates at the free edges of object `object` (`pixels`: its visible pixels),
@@ -313,14 +318,7 @@ pub(super) fn sample(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::library::generate;
-    use crate::rng::pile_rng;
-    use mtgrasp_data::class_index;
-
-    fn notebook() -> ObjectModel {
-        let c = class_index(&VMRD_CLASSES, "notebook").unwrap();
-        generate(c, &mut pile_rng(3, 0, 0, 0)).unwrap()
-    }
+    use crate::test_support::notebook;
 
     #[test]
     fn a_notebook_lying_flat_is_pinched_at_its_edge_only() {

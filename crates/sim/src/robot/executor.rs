@@ -151,9 +151,8 @@ fn follow_surface(
     let (touch, inside) = touching(down);
     if inside {
         for _ in 0..50 {
-            let up = down - robot.move_step;
-            down = up;
-            if !touching(up).1 {
+            down -= robot.move_step;
+            if !touching(down).1 {
                 break;
             }
         }
@@ -511,9 +510,7 @@ mod tests {
 
     #[test]
     fn a_notebook_lying_flat_is_pinched_at_its_edge() {
-        use mtgrasp_data::{VMRD_CLASSES, class_index};
-        let c = class_index(&VMRD_CLASSES, "notebook").unwrap();
-        let m = crate::library::generate(c, &mut crate::rng::pile_rng(3, 0, 0, 0)).unwrap();
+        let m = crate::test_support::notebook();
         let (lo, hi) = m.local_aabb();
         assert!(hi.y - lo.y > 0.06, "wider than the gripper");
         let poses = vec![Pose3::from_translation(Vec3::new(0.0, 0.0, -lo.z))];
@@ -536,9 +533,7 @@ mod tests {
     /// A notebook propped up on a block along one long edge, the other on the table, as
     /// covers lie on what they hide: settled poses and the block.
     fn propped_notebook() -> (Vec<ObjectModel>, Vec<Pose3>) {
-        use mtgrasp_data::{VMRD_CLASSES, class_index};
-        let c = class_index(&VMRD_CLASSES, "notebook").unwrap();
-        let m = crate::library::generate(c, &mut crate::rng::pile_rng(3, 0, 0, 0)).unwrap();
+        let m = crate::test_support::notebook();
         let (lo, hi) = m.local_aabb();
         let w = hi.y - lo.y;
         let models = vec![block(0.05, 0.005, 0.015), m];
@@ -563,13 +558,7 @@ mod tests {
         let placed = PlacedPile::new(&models, &poses).unwrap();
         let (lo, hi) = models[1].local_aabb();
         let robot = RobotConfig::default();
-        let g = GripperConfig {
-            max_opening: robot.max_opening,
-            jaw_size: robot.jaw_size,
-            finger_thickness: robot.finger_thickness,
-            finger_length: robot.finger_length,
-            ..GripperConfig::default()
-        };
+        let g = robot.label_gripper(GripperConfig::default());
         // The raised edge (the sheet falls away inward: the finger resting on it climbs
         // while closing) and the edge on the table (the sheet rises inward: the resting
         // finger must follow it down to still touch it when the other pushes the edge).
@@ -606,19 +595,14 @@ mod tests {
         let poses = vec![Pose3::from_translation(Vec3::new(0.0, 0.0, -lo.z))];
         let placed = PlacedPile::new(&models, &poses).unwrap();
         let robot = RobotConfig::default();
-        let g = GripperConfig {
-            max_opening: robot.max_opening,
-            jaw_size: robot.jaw_size,
-            finger_thickness: robot.finger_thickness,
-            finger_length: robot.finger_length,
+        let g = robot.label_gripper(GripperConfig {
             grasp_depth: robot.descend_depth,
             max_grasp_depth: robot.descend_depth,
             ..GripperConfig::default()
-        };
+        });
         // Radial grasps on the wall at 16 places, on and between the ring's 12 segments:
         // the finger in the hole passes the segments' corners a few millimetres away,
         // which must not count as touching them.
-        let mut lifted = 0;
         for k in 0..16 {
             let a = k as f32 / 16.0 * std::f32::consts::TAU;
             let r = hi.x - 0.004;
@@ -639,9 +623,7 @@ mod tests {
             );
             let e = run(&models, &poses, cmd);
             assert_eq!(e.outcome, GraspOutcome::Lifted, "{k}: {e:?}");
-            lifted += 1;
         }
-        assert_eq!(lifted, 16);
     }
 
     #[test]

@@ -19,6 +19,7 @@ pub use executor::execute;
 
 use crate::SimError;
 use crate::camera::Camera;
+use crate::grasp::GripperConfig;
 use mtgrasp_geometry::GraspRect;
 use mtgrasp_geometry::camera::{DepthView, GraspDepthConfig, GraspPose, Intrinsics, grasp_pose};
 use rapier3d::math::{Mat3, Vec3};
@@ -117,6 +118,21 @@ impl RobotConfig {
             return Err(SimError::invalid("robot hold steps must be at most 10000"));
         }
         Ok(())
+    }
+}
+
+impl RobotConfig {
+    /// The labeller's gripper for this robot: `base` with the robot's largest opening, jaw
+    /// size, finger thickness and finger length, so that labels and robot share the
+    /// fingers.
+    pub fn label_gripper(&self, base: GripperConfig) -> GripperConfig {
+        GripperConfig {
+            max_opening: self.max_opening,
+            jaw_size: self.jaw_size,
+            finger_thickness: self.finger_thickness,
+            finger_length: self.finger_length,
+            ..base
+        }
     }
 }
 
