@@ -523,7 +523,11 @@ fn cone_interval(o: Vec3, d: Vec3, hh: f32, r: f32) -> Option<(f32, f32)> {
     let a = d.x * d.x + d.z * d.z - k2 * d.y * d.y;
     let b = o.x * d.x + o.z * d.z + k2 * w * d.y;
     let c = o.x * o.x + o.z * o.z - k2 * w * w;
-    let on_side = |t: f32| (-hh..=hh).contains(&(o.y + t * d.y));
+    // A ray entering at the base's rim meets both the side and the base there; f32
+    // rounding can put that point a hair outside each (a ray at 0.5 m missed a cone it
+    // entered by 4e-8 m below its base): both tests allow a micrometre.
+    const RIM: f32 = 1e-6;
+    let on_side = |t: f32| (-hh - RIM..=hh + RIM).contains(&(o.y + t * d.y));
     if a.abs() > 1e-12 {
         let disc = b * b - a * c;
         if disc >= 0.0 {
@@ -544,7 +548,7 @@ fn cone_interval(o: Vec3, d: Vec3, hh: f32, r: f32) -> Option<(f32, f32)> {
     if d.y.abs() > 1e-12 {
         let t = (-hh - o.y) / d.y;
         let p = o + d * t;
-        if p.x * p.x + p.z * p.z <= r * r {
+        if p.x * p.x + p.z * p.z <= (r + RIM) * (r + RIM) {
             take(t);
         }
     }

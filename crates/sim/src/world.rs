@@ -34,8 +34,17 @@ pub struct PhysicsConfig {
     pub restitution: f32,
     /// Linear damping of the objects (air drag), 1/s.
     pub linear_damping: f32,
-    /// Angular damping (stands in for rolling resistance), 1/s.
+    /// Angular damping (air drag on rotation), 1/s.
     pub angular_damping: f32,
+    /// Rolling resistance, rad/s^2: a body touching anything loses this much angular speed
+    /// about the horizontal axes per second, which rapier does not model (round parts,
+    /// such as a screwdriver's grip, rolled off the table at any angular damping).
+    #[serde(default = "default_rolling_resistance")]
+    pub rolling_resistance: f32,
+}
+
+fn default_rolling_resistance() -> f32 {
+    PhysicsConfig::default().rolling_resistance
 }
 
 impl Default for PhysicsConfig {
@@ -51,6 +60,7 @@ impl Default for PhysicsConfig {
             restitution: 0.05,
             linear_damping: 0.5,
             angular_damping: 4.0,
+            rolling_resistance: 20.0,
         }
     }
 }
@@ -75,6 +85,7 @@ impl PhysicsConfig {
             ("restitution", self.restitution),
             ("linear damping", self.linear_damping),
             ("angular damping", self.angular_damping),
+            ("rolling resistance", self.rolling_resistance),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(SimError::invalid(format!("{name} must be >= 0, got {v}")));
@@ -166,11 +177,11 @@ impl PileWorld {
     /// Steps until every body is at rest for `rest_steps` consecutive steps, or the
     /// budget runs out.
     pub fn settle(&mut self) -> SettleReport {
-        let cfg = &self.config;
+        let cfg = self.config.clone();
         let mut calm = 0u32;
         let mut speed = 0.0f32;
         for step in 1..=cfg.max_steps {
-            self.world.step();
+            self.step();
             let mut all_rest = true;
             speed = 0.0;
             for h in &self.bodies {
@@ -197,6 +208,53 @@ impl PileWorld {
             settled: false,
             steps: cfg.max_steps,
             final_speed: speed,
+        }
+    }
+
+    /// One physics step, then rolling resistance, which rapier does not model: round parts
+    /// (capsule grips, cylinders on their side) keep rolling on a flat top at any angular
+    /// damping (at a 1/60 s step the solver even speeds them up: a screwdriver spun at
+    /// 1 rad/s rolled 12 cm in 10 s and was still rolling), so a screwdriver freed from
+    /// under a towel rolled out of view. After the step, every object touching something
+    /// loses `rolling_resistance * dt` of its angular speed about the horizontal axes (to
+    /// zero, never past it); spin about the vertical and free flight are left alone. For a
+    /// 12 mm grip, 20 rad/s^2 is a rolling resistance coefficient of about 0.01 (rubber on
+    /// wood), and a toppling 10 cm block (angular acceleration above 100 rad/s^2) hardly
+    /// feels it.
+    pub(crate) fn step(&mut self) {
+        self.world.step();
+        let loss = self.config.rolling_resistance * self.config.dt;
+        if loss <= 0.0 {
+            return;
+        }
+        let w = &mut self.world;
+        let mut touching = Vec::new();
+        for pair in w.narrow_phase.contact_pairs() {
+            if !pair.has_any_active_contact() {
+                continue;
+            }
+            for c in [pair.collider1, pair.collider2] {
+                if let Some(b) = w.colliders.get(c).and_then(|c| c.parent()) {
+                    touching.push(b);
+                }
+            }
+        }
+        touching.sort_unstable_by_key(|h| h.into_raw_parts());
+        touching.dedup();
+        for h in touching {
+            let Some(b) = w.bodies.get_mut(h) else {
+                continue;
+            };
+            if !b.is_dynamic() || b.is_sleeping() {
+                continue;
+            }
+            let av = b.angvel();
+            let horizontal = Vec3::new(av.x, av.y, 0.0);
+            let speed = horizontal.length();
+            if speed > 0.0 {
+                let kept = (speed - loss).max(0.0) / speed;
+                b.set_angvel(Vec3::new(av.x * kept, av.y * kept, av.z), false);
+            }
         }
     }
 
@@ -265,6 +323,35 @@ mod tests {
             (p.translation.z - (-lo.z)).abs() < 0.003,
             "rests on the table: {p:?}"
         );
+    }
+
+    #[test]
+    fn a_spun_screwdriver_stops_rolling() {
+        // Its grip is a capsule: without rolling resistance it rolled 12-15 cm in 600
+        // steps from a 1 rad/s spin and was still rolling (rapier's solver even sped it
+        // up), whatever the angular damping.
+        let c = mtgrasp_data::class_index(&mtgrasp_data::VMRD_CLASSES, "screwdriver").unwrap();
+        for seed in 0..4 {
+            let model = generate(c, &mut pile_rng(seed, 0, 0, 0)).unwrap();
+            let (lo, _) = model.local_aabb();
+            let start = Pose3::from_translation(Vec3::new(0.0, 0.0, -lo.z + 0.001));
+            let mut w = PileWorld::new(
+                std::slice::from_ref(&model),
+                &[start],
+                &PhysicsConfig::default(),
+            )
+            .unwrap();
+            let b = w.bodies[0];
+            if let Some(body) = w.world.bodies.get_mut(b) {
+                body.set_angvel(Vec3::new(1.0, 0.0, 0.0), true);
+            }
+            let r = w.settle();
+            assert!(r.settled, "{seed}: {r:?}");
+            let moved = (w.poses()[0].translation - start.translation)
+                .with_z(0.0)
+                .length();
+            assert!(moved < 0.01, "{seed}: rolled {moved} m");
+        }
     }
 
     #[test]

@@ -30,7 +30,12 @@
 //! share its opening); a drawn pile is redrawn (the next pile index, bounded) when it
 //! did not settle, misses its kind, holds an object that fits the gripper in no
 //! direction and cannot be pinched or grasped across a wall from above (a cup on its
-//! side: [`fits_gripper`]), or gives no target whose class is unique in it.
+//! side: [`fits_gripper`]), holds an annotated object without one kept grasp label (VMRD
+//! labels grasps on every object it annotates; a box lying tilted across others can be
+//! wider than the opening along every top-down closing line), or gives no target whose
+//! class is unique in it. The labels' gripper is the robot's: its fingers, its opening
+//! and its descent (`grasp_depth = max_grasp_depth = descend_depth`, so that a label's
+//! fingertips are where the robot's go).
 
 mod table;
 mod trial;
@@ -175,7 +180,7 @@ impl BenchConfig {
         pile.grasps.gripper.clearance = 0.004;
         // More candidates than the data sets use: the oracle needs a grasp on everything
         // that can be grasped.
-        pile.grasps.candidates_per_object = 160;
+        pile.grasps.candidates_per_object = 320;
         pile.max_attempts = 6;
         Ok(Self {
             tasks: Task::ALL.to_vec(),

@@ -175,6 +175,13 @@ fn draw_pile(cfg: &BenchConfig, spec: &TrialSpec) -> Result<(PileState, u64, usi
         {
             continue;
         }
+        // VMRD labels grasps on every object it annotates: a pile in which an annotated
+        // object has no kept grasp (a box lying tilted across others, wider than the
+        // opening along every top-down closing line) is one no top-down gripper clears.
+        let graspable = |i: usize| s.positive_grasps().any(|g| g.object == i);
+        if !(0..s.objects.len()).all(|i| !s.objects[i].visibility.annotated || graspable(i)) {
+            continue;
+        }
         let unique = |t: usize| {
             s.objects
                 .iter()

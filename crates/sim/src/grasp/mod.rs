@@ -261,7 +261,10 @@ const CONTACT_BAND: f32 = 0.0015;
 /// (a point seen on the object): the fingertips go `grasp_depth` below the surface point,
 /// then (if that fails) halfway to `max_grasp_depth`, then `max_grasp_depth` (never below
 /// the table clearance); the first depth that passes every check is kept, else the
-/// shallowest attempt is returned with its verdict.
+/// shallowest attempt is returned with its verdict. The grasp's centre is the middle of
+/// what the pads hold; where the object's top seen from above there lies more than 1 mm
+/// off the surface point, the grasp is evaluated again from that height (its
+/// `surface_height`, where the rectangle is drawn and a robot reads the depth).
 pub fn evaluate(
     pile: &PlacedPile,
     object: usize,
@@ -282,7 +285,21 @@ pub fn evaluate(
             break; // already at the table
         }
         last_tip = tip;
-        let r = evaluate_at(pile, object, surface, angle, tip, g);
+        let mut r = evaluate_at(pile, object, surface, angle, tip, g);
+        // The candidate's centre moves to the middle of the stretch the pads hold (a
+        // tape's wall, a solid's chord), where the camera may see the object higher or
+        // lower than at the seen point (a tilted tape's outer face): the grasp is drawn at
+        // and descends from the height seen at its centre, as a robot reading the depth
+        // there does.
+        if r.width > 0.0
+            && let Some((seen, o)) = pinch::floor_under(pile, r.centre[0], r.centre[1])
+            && o == object
+            && (seen - surface.z).abs() > 0.001
+        {
+            let at = Vec3::new(r.centre[0], r.centre[1], seen);
+            let tip = (seen - depth).max(g.table_clearance);
+            r = evaluate_at(pile, object, at, angle, tip, g);
+        }
         if r.verdict == Verdict::Ok {
             return r;
         }
@@ -760,5 +777,40 @@ mod tests {
         };
         let bad = evaluate(&pile, 0, Vec3::new(0.0, 0.0, 0.06), 0.3, &shallow);
         assert_eq!(bad.verdict, Verdict::NotAntipodal, "{bad:?}");
+    }
+
+    #[test]
+    fn kept_grasps_are_drawn_at_the_height_seen_at_their_centre() {
+        // A candidate's centre moves to the middle of what the pads hold; the rectangle is
+        // drawn (and a robot reads the depth) there, so its surface height is the top of
+        // the object seen from above at the centre, not at the sampled pixel (a tilted
+        // tape's outer face lies centimetres lower than its rim).
+        use crate::{PileConfig, PileKind, generate_pile};
+        let mut checked = 0;
+        for (kind, index) in [(PileKind::Stacking, 3), (PileKind::Cluttered, 4)] {
+            let cfg = PileConfig {
+                kind,
+                objects: (4, 4),
+                ..PileConfig::default()
+            };
+            let pile = generate_pile(&cfg, 5, index).unwrap();
+            let models = pile.state.models();
+            let placed = PlacedPile::new(&models, &pile.state.poses().unwrap()).unwrap();
+            for g3 in pile.state.positive_grasps() {
+                if g3.kind != GraspKind::Antipodal {
+                    continue;
+                }
+                let (seen, o) = pinch::floor_under(&placed, g3.centre[0], g3.centre[1]).unwrap();
+                if o != g3.object {
+                    continue; // the centre lies over a gap (a ring's hole)
+                }
+                assert!(
+                    (seen - g3.surface_height).abs() <= 0.0011,
+                    "{g3:?}: seen at {seen}"
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked >= 10, "{checked}");
     }
 }

@@ -4,10 +4,13 @@
 //! A sheet wider than the gripper cannot be squeezed across; a robot takes it by its edge.
 //! The grasp (world frame, `z` up) is a closing direction `d`, horizontal, pointing out of
 //! the sheet across the edge. The **inner** pad lands on the sheet's top `bite` inside
-//! the edge; the **outer** pad goes down `outer_gap` beyond the edge to just above what
-//! lies under it (the table, or the object the sheet lies on), then closing pushes the
-//! edge into the fingers. A candidate at an edge pixel (an object pixel next to a table
-//! pixel: the edge is seen and free) is kept when
+//! the edge; the **outer** pad goes down `outer_gap` beyond the edge to `grasp_depth`
+//! below the sheet's top there (where a robot reading the depth at the rectangle sends
+//! its tips), or to just above what lies under it if that is higher, then closing pushes
+//! the edge into the fingers. A candidate at an edge pixel (an object pixel next to a
+//! table pixel: the edge is seen and free) is kept when
+//! 0. the sheet's top is tilted at most [`MAX_PINCH_TILT`] (the inner pad stays on it
+//!    while the fingers close);
 //! 1. the outer finger, swept from above the pile down to its tip, touches nothing, and
 //!    its tip is below the middle of the sheet's edge;
 //! 2. the inner pad's footprint sees the sheet first from above, and the inner finger
@@ -42,6 +45,8 @@ pub(super) const PINCH_STREAM: u64 = 0x9e37_79b9;
 pub const PINCH_BITE: f32 = 0.015;
 /// How far beyond the edge the outer pad goes down, metres.
 pub const PINCH_OUTER_GAP: f32 = 0.008;
+/// The steepest sheet (its top's tilt from horizontal, radians) pinched.
+pub const MAX_PINCH_TILT: f32 = 40.0 * std::f32::consts::PI / 180.0;
 /// Most pinch grasps kept per object.
 const MAX_PINCHES: usize = 6;
 
@@ -51,7 +56,7 @@ pub fn is_pinchable(model: &ObjectModel) -> bool {
 }
 
 /// The highest surface under the point `(x, y)` of any object (`None` = the table).
-fn floor_under(pile: &PlacedPile, x: f32, y: f32) -> Option<(f32, usize)> {
+pub(crate) fn floor_under(pile: &PlacedPile, x: f32, y: f32) -> Option<(f32, usize)> {
     let top = pile.top() + 0.05;
     let o = Vec3::new(x, y, top);
     let mut best: Option<(f32, usize)> = None;
@@ -151,6 +156,13 @@ pub fn evaluate(pile: &PlacedPile, object: usize, surface: Vec3, g: &GripperConf
     if n == Vec3::ZERO {
         return out;
     }
+    // The inner pad rests on the sheet's top while the fingers close and slide over it:
+    // on a sheet tilted more than MAX_PINCH_TILT it does not stay (a guarded, compliant
+    // finger slips off a steep top, and the executor's pinch needs it resting there).
+    if (pose.rotation * Vec3::Z).z.abs() < MAX_PINCH_TILT.cos() {
+        out.verdict = Verdict::NotAntipodal;
+        return out;
+    }
     let thickness = hi.z - lo.z;
     // The inner pad's landing point: the sheet must be what it meets first.
     let inner = edge - n * (PINCH_BITE + 0.5 * g.finger_thickness);
@@ -163,7 +175,9 @@ pub fn evaluate(pile: &PlacedPile, object: usize, surface: Vec3, g: &GripperConf
     }
     let outer = edge + n * (PINCH_OUTER_GAP + 0.5 * g.finger_thickness);
     let below = under_pad(pile, outer, n, g).map_or(0.0, |f| f.0);
-    let tip = below.max(0.0) + g.table_clearance.max(0.0003);
+    // The tips go `grasp_depth` below the sheet's top at the edge (where the camera sees
+    // the rectangle), or stop on what lies under the outer pad.
+    let tip = (edge.z - g.grasp_depth).max(below.max(0.0) + g.table_clearance.max(0.0003));
     out.centre[2] = tip;
     if tip > rest - 0.5 * thickness.max(0.002) {
         out.verdict = Verdict::FingerCollision;
@@ -341,7 +355,10 @@ mod tests {
             "{}",
             p.angle
         );
-        assert!(p.centre[2] < 0.002 && (p.surface_height - top).abs() < 1e-3);
+        // The outer finger goes `grasp_depth` below the top at the edge (the table first,
+        // for a thin sheet).
+        let tip = (top - g.grasp_depth).max(g.table_clearance.max(0.0003));
+        assert!((p.centre[2] - tip).abs() < 1e-4 && (p.surface_height - top).abs() < 1e-3);
         assert_eq!(verify(&pile, &p, &g), Verdict::Ok);
         // With a block standing just beyond that edge, the outer finger hits it.
         let mut models = models.clone();
@@ -352,5 +369,38 @@ mod tests {
         ];
         let pile = PlacedPile::new(&models, &poses).unwrap();
         assert_ne!(evaluate(&pile, 0, s, &g).verdict, Verdict::Ok);
+    }
+
+    #[test]
+    fn a_raised_sheet_is_pinched_grasp_depth_below_its_edge_and_a_steep_one_not_at_all() {
+        // A notebook lying on a 6 cm block that is smaller than it: its +y edge overhangs
+        // the table. The outer finger goes `grasp_depth` below the sheet's top there (as a
+        // robot descending from the seen surface does), not down to the table.
+        let m = notebook();
+        let (lo, hi) = m.local_aabb();
+        let block = crate::test_support::block(0.02, 0.02, 0.03);
+        let models = vec![m, block];
+        let lift = 0.06 - lo.z;
+        let g = GripperConfig {
+            max_opening: 0.075,
+            ..GripperConfig::default()
+        };
+        let at = |tilt: f32| {
+            let poses = vec![
+                Pose3::from_parts(Vec3::new(0.0, 0.0, lift), Quat::from_rotation_x(tilt)),
+                Pose3::from_translation(Vec3::new(0.0, 0.0, 0.03)),
+            ];
+            let pile = PlacedPile::new(&models, &poses).unwrap();
+            let s = poses[0].transform_point(Vec3::new(0.0, hi.y - 0.004, hi.z));
+            evaluate(&pile, 0, s, &g)
+        };
+        let flat = at(0.0);
+        assert_eq!(flat.verdict, Verdict::Ok, "{flat:?}");
+        assert!(
+            (flat.centre[2] - (flat.surface_height - g.grasp_depth)).abs() < 1e-4,
+            "{flat:?}"
+        );
+        // Tilted 50 deg about its long axis, the inner pad would slide off its top.
+        assert_eq!(at(50f32.to_radians()).verdict, Verdict::NotAntipodal);
     }
 }

@@ -99,8 +99,10 @@ pub(super) fn cup(b: &mut Builder, rng: &mut ChaCha8Rng) -> PhysicalProperties {
         Material::matte(col, k).glossy(0.6, 40.0)
     };
     let m = b.material(m);
-    // Upright; the wall is a ring of segments, the bottom a disc, the handle an arc.
-    b.ring(Vec3::ZERO, Vec3::Z, r - wall, r, h, 14, m);
+    // Upright; the wall is a ring of 24 segments (with 14, the 26 deg between neighbours
+    // left ridges inside the cup that a pad met far off the closing axis), the bottom a
+    // disc, the handle an arc.
+    b.ring(Vec3::ZERO, Vec3::Z, r - wall, r, h, 24, m);
     b.cylinder(
         Vec3::new(0.0, 0.0, -h * 0.5),
         Vec3::new(0.0, 0.0, -h * 0.5 + 0.007),

@@ -15,9 +15,10 @@
 //!    closing direction) or the fingers meet (closed on air). A finger resting on an
 //!    object's top slides over it and keeps touching it (lowered or raised with the
 //!    surface, as a compliant finger pressing on a tilted sheet).
-//! 3. **Grip**: both pads pressing on the same object with contact normals inside the
-//!    friction cone (`atan` of the smaller of pad and object friction) about the closing
-//!    axis hold it (antipodal); so does a pad pressing on a sheet's edge while the other
+//! 3. **Grip**: both pads pressing on the same object with pushes inside the friction
+//!    cone (`atan` of the smaller of pad and object friction) about the closing axis hold
+//!    it (antipodal; a pad's push is the resultant of its face contacts with the object,
+//!    see [`pad_push`]); so does a pad pressing on a sheet's edge while the other
 //!    rests on its top ([`crate::grasp::is_pinchable`]: a real sheet bends into the
 //!    fingers, which rigid bodies cannot). The hold also needs the grip's friction,
 //!    `2 mu grip_force_n`, to carry the object's weight, else it slips. Rigid bodies
@@ -127,6 +128,32 @@ fn contacts(
     }
     out
 }
+
+/// How squarely a pad at `pose` pushes object `o` along `inward`: the cosine between
+/// `inward` and the resultant of the pad's face contacts with `o` (every part of it within
+/// [`PAD_BAND`], normals summed). A flat pad pressed into a concave wall (the inside of a
+/// cup or a tape, rings of flat segments) can meet it at two segments, each contact
+/// tilted away from the closing axis, and their sum pushes straight: the wall is wedged
+/// between the pads. A single tilted contact keeps its tilt.
+fn pad_push(
+    world: &PileWorld,
+    colliders: &[(ColliderHandle, usize)],
+    pose: &Pose3,
+    shape: &Cuboid,
+    o: usize,
+    inward: Vec3,
+) -> f32 {
+    let sum: Vec3 = contacts(world, colliders, pose, shape, PAD_BAND)
+        .into_iter()
+        .filter(|(k, c)| *k == o && c.normal1.dot(inward) >= FACE_COS)
+        .map(|(_, c)| c.normal1)
+        .sum();
+    sum.normalize_or_zero().dot(inward)
+}
+
+/// Contacts this close (metres) to a stopped pad share its push (the pad and the object
+/// give a little; the labeller's contact band is 1.5 mm).
+const PAD_BAND: f32 = 0.001;
 
 /// The depth of finger `i` (resting on a top, see [`execute`]'s closing) after it moved
 /// inward: it keeps touching the surface under it, lowered while nothing is within
@@ -242,7 +269,7 @@ pub fn execute(
                 b.set_next_kinematic_position(pose);
             }
         }
-        world.physics_mut().step();
+        world.step();
         *steps += 1;
     };
 
@@ -291,8 +318,8 @@ pub fn execute(
                 .map(|(o, c)| (o, c.normal1.dot(inward)))
                 .filter(|&(_, cos)| cos >= FACE_COS)
                 .max_by(|a, b| a.1.total_cmp(&b.1));
-            if let Some(h) = hit {
-                face[i] = Some(h);
+            if let Some((o, _)) = hit {
+                face[i] = Some((o, pad_push(&world, &colliders, &pose, &shape, o, inward)));
                 done[i] = true;
                 continue;
             }
@@ -624,6 +651,52 @@ mod tests {
             let e = run(&models, &poses, cmd);
             assert_eq!(e.outcome, GraspOutcome::Lifted, "{k}: {e:?}");
         }
+    }
+
+    #[test]
+    fn an_upright_cup_is_lifted_by_its_wall_all_around() {
+        use crate::grasp::{GripperConfig, Verdict, evaluate};
+        use crate::placed::PlacedPile;
+        use mtgrasp_data::{VMRD_CLASSES, class_index};
+        let c = class_index(&VMRD_CLASSES, "cup").unwrap();
+        let robot = RobotConfig::default();
+        let g = robot.label_gripper(GripperConfig::default());
+        let mut kept = 0;
+        for seed in 0..3 {
+            let m = crate::library::generate(c, &mut crate::rng::pile_rng(seed, 2, 0, 0)).unwrap();
+            let (lo, hi) = m.local_aabb();
+            let models = vec![m];
+            let poses = vec![Pose3::from_translation(Vec3::new(0.0, 0.0, -lo.z))];
+            let placed = PlacedPile::new(&models, &poses).unwrap();
+            // The wall's axis and radius (the handle sticks out at +x).
+            let outer = 0.5 * (hi.y - lo.y);
+            let axis = Vec3::new(lo.x + outer, 0.5 * (lo.y + hi.y), 0.0);
+            let r = outer - 0.0025;
+            // Radial grasps across the wall at 9 places, 60 deg or more from the handle
+            // (whose arc the outer pad meets first near it).
+            for k in 2..11 {
+                let a = k as f32 / 12.0 * std::f32::consts::TAU;
+                let at = axis + Vec3::new(r * a.cos(), r * a.sin(), 1.0);
+                let (t, _) = placed.ray_object(0, at, -Vec3::Z, 2.0).unwrap();
+                let label = evaluate(&placed, 0, at - Vec3::Z * t, a, &g);
+                if label.verdict != Verdict::Ok {
+                    continue;
+                }
+                kept += 1;
+                let cmd = GripperCommand::top_down(
+                    [
+                        label.centre[0],
+                        label.centre[1],
+                        (label.surface_height - robot.descend_depth).max(robot.table_clearance),
+                    ],
+                    a,
+                    label.opening,
+                );
+                let e = run(&models, &poses, cmd);
+                assert_eq!(e.outcome, GraspOutcome::Lifted, "{seed} {k}: {e:?}");
+            }
+        }
+        assert!(kept >= 20, "only {kept} of 27 wall grasps labelled");
     }
 
     #[test]

@@ -123,14 +123,17 @@ impl RobotConfig {
 
 impl RobotConfig {
     /// The labeller's gripper for this robot: `base` with the robot's largest opening, jaw
-    /// size, finger thickness and finger length, so that labels and robot share the
-    /// fingers.
+    /// size, finger thickness and finger length, and its descent (the fingertips
+    /// `descend_depth` below the seen surface, no deeper), so that labels and robot share
+    /// the fingers and where they go.
     pub fn label_gripper(&self, base: GripperConfig) -> GripperConfig {
         GripperConfig {
             max_opening: self.max_opening,
             jaw_size: self.jaw_size,
             finger_thickness: self.finger_thickness,
             finger_length: self.finger_length,
+            grasp_depth: self.descend_depth,
+            max_grasp_depth: self.descend_depth,
             ..base
         }
     }
