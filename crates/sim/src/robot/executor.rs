@@ -610,6 +610,20 @@ mod tests {
         }
     }
 
+    /// The robot's command for a label: top-down at its centre, the fingertips
+    /// `descend_depth` below the height seen there.
+    fn command_for(label: &crate::grasp::Grasp3d, robot: &RobotConfig) -> GripperCommand {
+        GripperCommand::top_down(
+            [
+                label.centre[0],
+                label.centre[1],
+                (label.surface_height - robot.descend_depth).max(robot.table_clearance),
+            ],
+            label.angle,
+            label.opening,
+        )
+    }
+
     #[test]
     fn a_tape_is_lifted_by_its_wall_all_around_the_ring() {
         use crate::grasp::{GripperConfig, Verdict, evaluate};
@@ -622,11 +636,7 @@ mod tests {
         let poses = vec![Pose3::from_translation(Vec3::new(0.0, 0.0, -lo.z))];
         let placed = PlacedPile::new(&models, &poses).unwrap();
         let robot = RobotConfig::default();
-        let g = robot.label_gripper(GripperConfig {
-            grasp_depth: robot.descend_depth,
-            max_grasp_depth: robot.descend_depth,
-            ..GripperConfig::default()
-        });
+        let g = robot.label_gripper(GripperConfig::default());
         // Radial grasps on the wall at 16 places, on and between the ring's 12 segments:
         // the finger in the hole passes the segments' corners a few millimetres away,
         // which must not count as touching them.
@@ -639,16 +649,7 @@ mod tests {
                 .unwrap();
             let label = evaluate(&placed, 0, top, a, &g);
             assert_eq!(label.verdict, Verdict::Ok, "{k}: {label:?}");
-            let cmd = GripperCommand::top_down(
-                [
-                    label.centre[0],
-                    label.centre[1],
-                    (top.z - robot.descend_depth).max(robot.table_clearance),
-                ],
-                a,
-                label.opening,
-            );
-            let e = run(&models, &poses, cmd);
+            let e = run(&models, &poses, command_for(&label, &robot));
             assert_eq!(e.outcome, GraspOutcome::Lifted, "{k}: {e:?}");
         }
     }
@@ -683,16 +684,7 @@ mod tests {
                     continue;
                 }
                 kept += 1;
-                let cmd = GripperCommand::top_down(
-                    [
-                        label.centre[0],
-                        label.centre[1],
-                        (label.surface_height - robot.descend_depth).max(robot.table_clearance),
-                    ],
-                    a,
-                    label.opening,
-                );
-                let e = run(&models, &poses, cmd);
+                let e = run(&models, &poses, command_for(&label, &robot));
                 assert_eq!(e.outcome, GraspOutcome::Lifted, "{seed} {k}: {e:?}");
             }
         }
