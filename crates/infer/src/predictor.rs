@@ -74,11 +74,12 @@ pub struct Predictor {
 }
 
 impl Predictor {
-    /// Wraps a network (its inference copy is taken: batch norm uses running statistics;
-    /// an autodiff device is unwrapped).
+    /// Wraps a network (its inference copy is taken: batch norm uses running statistics
+    /// and is folded into the convolutions, [`MultiTaskNet::fold_batch_norm`]; an autodiff
+    /// device is unwrapped).
     pub fn new(net: &MultiTaskNet, device: Device, postprocess: PostprocessConfig) -> Self {
         Self {
-            net: net.valid(),
+            net: net.valid().fold_batch_norm(),
             device: device.without_autodiff(),
             #[cfg(feature = "ort")]
             ort: None,
@@ -160,7 +161,7 @@ impl Predictor {
         postprocess: PostprocessConfig,
     ) -> Result<(Self, PathBuf), InferError> {
         let file = resolve_weights(path)?;
-        let net = MultiTaskNet::load(&file, &device)?;
+        let net = MultiTaskNet::load(&file, &device)?.fold_batch_norm();
         Ok((
             Self {
                 net,

@@ -35,7 +35,7 @@ impl ConvBnLeakyConfig {
             .init(device);
         ConvBnLeaky {
             conv,
-            bn: BatchNormConfig::new(self.channels[1]).init(device),
+            bn: Some(BatchNormConfig::new(self.channels[1]).init(device)),
             negative_slope: self.negative_slope,
         }
     }
@@ -46,12 +46,19 @@ impl ConvBnLeakyConfig {
 /// Parameters: `k * k * c_in * c_out` convolution weights and, in batch norm, `gamma` and
 /// `beta` (trained) plus the running mean and variance (`4 * c_out` values, all counted by
 /// burn's `num_params`).
+///
+/// For inference the batch norm can be folded into the convolution
+/// ([`ConvBnLeaky::fold_batch_norm`]): `bn` is then `None` and the convolution carries a
+/// bias. A folded block computes the same function in eval mode with one pass over the
+/// activation less, but it cannot be trained and its tensors (`conv.bias`, no `bn.*`) are
+/// not those of a weights file.
 #[derive(Module, Debug)]
 pub struct ConvBnLeaky {
-    /// Convolution, weight `[c_out, c_in, k, k]`.
+    /// Convolution, weight `[c_out, c_in, k, k]`; bias-free unless the batch norm has been
+    /// folded into it.
     pub conv: Conv2d,
-    /// Batch normalisation over `c_out` channels.
-    pub bn: BatchNorm,
+    /// Batch normalisation over `c_out` channels; `None` once folded into `conv`.
+    pub bn: Option<BatchNorm>,
     /// Leaky ReLU slope.
     pub negative_slope: f64,
 }
@@ -61,7 +68,45 @@ impl ConvBnLeaky {
     /// - `x`: `[batch, c_in, h, w]`
     /// - output: `[batch, c_out, h / stride, w / stride]` (for even `h`, `w`)
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        leaky_relu(self.bn.forward(self.conv.forward(x)), self.negative_slope)
+        let y = self.conv.forward(x);
+        let y = match &self.bn {
+            Some(bn) => bn.forward(y),
+            None => y,
+        };
+        leaky_relu(y, self.negative_slope)
+    }
+
+    /// The same block in eval mode with its batch norm folded into the convolution:
+    /// `w' = w * s`, `b' = (b - mean) * s + beta` per output channel, where
+    /// `s = gamma / sqrt(var + eps)` and `b` is the convolution's bias (zero in Darknet).
+    /// burn computes a batch norm as several element-wise passes over the activation and
+    /// adds a convolution's bias in place in one, so the folded block is faster; it agrees
+    /// with the unfolded one to float rounding. A block already folded is returned as is.
+    pub fn fold_batch_norm(self) -> Self {
+        let Some(bn) = self.bn else {
+            return self;
+        };
+        let [c_out, ..] = self.conv.weight.dims();
+        let scale = bn.gamma.val() / (bn.running_var.value() + bn.epsilon).sqrt();
+        let bias = match &self.conv.bias {
+            Some(b) => b.val(),
+            None => Tensor::zeros([c_out], &scale.device()),
+        };
+        let shift = (bias - bn.running_mean.value()) * scale.clone() + bn.beta.val();
+        let weight = self.conv.weight.val() * scale.reshape([c_out as i32, 1, 1, 1]);
+        let mut conv = self.conv;
+        conv.weight = Param::from_tensor(weight);
+        conv.bias = Some(Param::from_tensor(shift));
+        ConvBnLeaky {
+            conv,
+            bn: None,
+            negative_slope: self.negative_slope,
+        }
+    }
+
+    /// Whether the batch norm has been folded into the convolution.
+    pub fn is_folded(&self) -> bool {
+        self.bn.is_none()
     }
 
     /// Output channels.

@@ -1,9 +1,9 @@
 //! The multi-task network: backbone, YOLOv3-style neck, OD + reasoning and GD heads.
 
 use crate::ModelError;
-use crate::backbone::{Backbone, BackboneFeatures};
+use crate::backbone::{Backbone, BackboneFeatures, Darknet53Stage};
 use crate::blocks::{
-    ConvBnLeaky, ConvBnLeakyConfig, ConvSet, PredictionHead, PredictionHeadConfig,
+    ConvBnLeaky, ConvBnLeakyConfig, ConvSet, PredictionHead, PredictionHeadConfig, Residual,
 };
 use crate::config::{MAX_STRIDE, ModelConfig, UpsampleMode};
 use burn::prelude::*;
@@ -217,6 +217,88 @@ impl MultiTaskNet {
         &self.config
     }
 
+    /// The network for inference with every batch norm folded into its convolution
+    /// ([`ConvBnLeaky::fold_batch_norm`]): the same outputs in eval mode to float rounding,
+    /// about a twentieth less time on burn's CPU backend. A folded network cannot be
+    /// trained or saved ([`MultiTaskNet::save`] refuses it); load the weights file again
+    /// for that.
+    pub fn fold_batch_norm(self) -> Self {
+        let fold = ConvBnLeaky::fold_batch_norm;
+        let backbone = match self.backbone {
+            Backbone::Darknet53(mut n) => {
+                n.stem = fold(n.stem);
+                n.stages = n
+                    .stages
+                    .into_iter()
+                    .map(|s| Darknet53Stage {
+                        down: fold(s.down),
+                        blocks: s
+                            .blocks
+                            .into_iter()
+                            .map(|r| Residual {
+                                reduce: fold(r.reduce),
+                                expand: fold(r.expand),
+                            })
+                            .collect(),
+                    })
+                    .collect();
+                Backbone::Darknet53(n)
+            }
+            Backbone::Darknet19(mut n) => {
+                for s in &mut n.stages {
+                    s.convs = s.convs.drain(..).map(fold).collect();
+                }
+                Backbone::Darknet19(n)
+            }
+        };
+        let mut neck = self.neck;
+        for set in &mut neck.sets {
+            set.convs = set.convs.drain(..).map(fold).collect();
+        }
+        neck.laterals = neck.laterals.into_iter().map(fold).collect();
+        let heads = |hs: Vec<PredictionHead>| -> Vec<PredictionHead> {
+            hs.into_iter()
+                .map(|h| PredictionHead {
+                    feature: fold(h.feature),
+                    output: h.output,
+                })
+                .collect()
+        };
+        Self {
+            backbone,
+            neck,
+            od_heads: heads(self.od_heads),
+            gd_heads: heads(self.gd_heads),
+            config: self.config,
+        }
+    }
+
+    /// Whether any batch norm of the network has been folded ([`MultiTaskNet::fold_batch_norm`]).
+    pub fn has_folded_batch_norm(&self) -> bool {
+        let mut blocks: Vec<&ConvBnLeaky> = Vec::new();
+        match &self.backbone {
+            Backbone::Darknet53(n) => {
+                blocks.push(&n.stem);
+                for s in &n.stages {
+                    blocks.push(&s.down);
+                    for r in &s.blocks {
+                        blocks.extend([&r.reduce, &r.expand]);
+                    }
+                }
+            }
+            Backbone::Darknet19(n) => blocks.extend(n.stages.iter().flat_map(|s| &s.convs)),
+        }
+        blocks.extend(self.neck.sets.iter().flat_map(|s| &s.convs));
+        blocks.extend(&self.neck.laterals);
+        blocks.extend(
+            self.od_heads
+                .iter()
+                .chain(&self.gd_heads)
+                .map(|h| &h.feature),
+        );
+        blocks.iter().any(|b| b.is_folded())
+    }
+
     /// Runs the network.
     ///
     /// # Shapes
@@ -320,6 +402,66 @@ mod tests {
         let (od, gd) = shapes(&ModelConfig::cornell_paper(), 64);
         assert!(od.is_empty());
         assert_eq!(gd, vec![[1, 24, 2, 2], [1, 24, 4, 4]]);
+    }
+
+    /// Largest `|a - b| / max(1, |b|)` over two networks' outputs for the same input.
+    fn max_relative_difference(a: &HeadOutputs, b: &HeadOutputs) -> f32 {
+        let flat = |o: &HeadOutputs| -> Vec<Vec<f32>> {
+            o.od.iter()
+                .chain(&o.gd)
+                .map(|t| t.clone().into_data().try_to_vec::<f32>().unwrap())
+                .collect()
+        };
+        let (a, b) = (flat(a), flat(b));
+        assert_eq!(a.len(), b.len());
+        a.iter()
+            .zip(&b)
+            .flat_map(|(x, y)| {
+                assert_eq!(x.len(), y.len());
+                x.iter()
+                    .zip(y)
+                    .map(|(p, q)| (p - q).abs() / q.abs().max(1.0))
+            })
+            .fold(0.0, f32::max)
+    }
+
+    #[test]
+    fn folding_batch_norm_keeps_the_outputs_and_is_refused_by_save() {
+        let dev = Device::flex();
+        for (cfg, c) in [
+            (ModelConfig::tiny_vmrd(64, &["a", "b"]), 3),
+            (ModelConfig::tiny_cornell(64, InputMode::Rgd), 3),
+        ] {
+            dev.seed(11);
+            // spread batch-norm statistics (a fresh net's are the identity, which dropping
+            // the batch norm without folding it would also keep)
+            let net = crate::testing::randomise_rank1(MultiTaskNet::new(&cfg, &dev).unwrap(), 12);
+            assert!(!net.has_folded_batch_norm());
+            let x = Tensor::<4>::random(
+                [2, c, 64, 64],
+                burn::tensor::Distribution::Uniform(-1.0, 1.0),
+                &dev,
+            );
+            let plain = net.forward(x.clone()).unwrap();
+            let folded = net.clone().fold_batch_norm();
+            assert!(folded.has_folded_batch_norm());
+            let d = max_relative_difference(&folded.forward(x.clone()).unwrap(), &plain);
+            assert!(d < 1e-5, "{:?}: folded differs by {d}", cfg.backbone.kind);
+            // folding twice is folding once
+            let twice = folded.clone().fold_batch_norm();
+            assert_eq!(
+                max_relative_difference(&twice.forward(x).unwrap(), &plain),
+                d
+            );
+            let dir = tempfile::tempdir().unwrap();
+            let path = dir.path().join("folded.safetensors");
+            let e = folded.save(&path).unwrap_err().to_string();
+            assert!(
+                e.contains("folded") && e.contains("folded.safetensors"),
+                "{e}"
+            );
+            assert!(!path.exists());
+        }
     }
 
     #[test]

@@ -26,6 +26,10 @@ pub const FORMAT_KEY: &str = "mtgrasp.format";
 /// The weights file format written by this version.
 pub const FORMAT_VERSION: &str = "mtgrasp-weights-1";
 
+/// Why a network with folded batch norm ([`MultiTaskNet::fold_batch_norm`]) is not saved.
+const FOLDED_NOT_SAVED: &str = "the network has its batch norm folded into its convolutions \
+     (inference only) and is not saved: save the network it was folded from";
+
 /// The metadata and header of a weights file, read without loading the tensors.
 #[derive(Debug, Clone)]
 pub struct WeightsInfo {
@@ -189,6 +193,9 @@ fn summarise(mut items: Vec<String>) -> String {
 impl MultiTaskNet {
     /// The network as safetensors bytes, with its configuration and `extra` metadata.
     pub fn to_safetensors_bytes(&self, extra: &[(&str, &str)]) -> Result<Vec<u8>, ModelError> {
+        if self.has_folded_batch_norm() {
+            return Err(ModelError::Outputs(FOLDED_NOT_SAVED.into()));
+        }
         // burn's batch norm keeps its newest running statistics in a per-thread slot until
         // the next forward pass or `valid()` folds them in, and a save reads the folded
         // value: fold them now, or the file would miss the last training step's update.
@@ -227,6 +234,9 @@ impl MultiTaskNet {
                 path,
                 format!("metadata key {k:?} is reserved"),
             ));
+        }
+        if self.has_folded_batch_norm() {
+            return Err(ModelError::weights(path, FOLDED_NOT_SAVED));
         }
         let bytes = self
             .to_safetensors_bytes(extra)

@@ -23,8 +23,8 @@
 
 use crate::OnnxError;
 use crate::proto::*;
-use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2d;
+use burn::nn::{BatchNorm, PaddingConfig2d};
 use mtgrasp_model::config::scale_stride;
 use mtgrasp_model::{
     AnchorLayout, Backbone, ConvBnLeaky, InputMode, ModelConfig, MultiTaskNet, PredictionHead,
@@ -458,37 +458,12 @@ impl Builder {
     }
 
     fn conv_bn_leaky(&mut self, x: &str, m: &ConvBnLeaky, name: &str) -> Result<String, OnnxError> {
-        let g = values(m.bn.gamma.val(), &format!("{name}.bn.gamma"))?;
-        let beta = values(m.bn.beta.val(), &format!("{name}.bn.beta"))?;
-        let mean = values(
-            m.bn.running_mean.value(),
-            &format!("{name}.bn.running_mean"),
-        )?;
-        let var = values(m.bn.running_var.value(), &format!("{name}.bn.running_var"))?;
-        let eps = m.bn.epsilon;
-        let scale: Vec<f64> = g
-            .iter()
-            .zip(&var)
-            .map(|(&g, &v)| f64::from(g) / (f64::from(v) + eps).sqrt())
-            .collect();
-        let shift: Vec<f64> = beta
-            .iter()
-            .zip(&mean)
-            .zip(&scale)
-            .map(|((&b, &m), &s)| f64::from(b) - f64::from(m) * s)
-            .collect();
-        if scale.iter().chain(&shift).any(|v| !v.is_finite()) {
-            return Err(OnnxError::Invalid(format!(
-                "{name}: batch norm statistics give a non-finite scale or shift"
-            )));
-        }
-        let c = self.conv(
-            x,
-            &m.conv,
-            Some((scale, shift)),
-            &format!("{name}.conv"),
-            None,
-        )?;
+        let folded = match &m.bn {
+            // already folded (ConvBnLeaky::fold_batch_norm): the convolution carries the bias
+            None => None,
+            Some(bn) => Some(batch_norm_scale_shift(bn, name)?),
+        };
+        let c = self.conv(x, &m.conv, folded, &format!("{name}.conv"), None)?;
         Ok(self.node(
             "LeakyRelu",
             &[&c],
@@ -612,4 +587,31 @@ impl Builder {
         }
         Ok(outs)
     }
+}
+
+/// A batch norm as a per-channel `(scale, shift)`: `scale = gamma / sqrt(var + eps)`,
+/// `shift = beta - mean * scale`, in f64.
+fn batch_norm_scale_shift(bn: &BatchNorm, name: &str) -> Result<(Vec<f64>, Vec<f64>), OnnxError> {
+    let g = values(bn.gamma.val(), &format!("{name}.bn.gamma"))?;
+    let beta = values(bn.beta.val(), &format!("{name}.bn.beta"))?;
+    let mean = values(bn.running_mean.value(), &format!("{name}.bn.running_mean"))?;
+    let var = values(bn.running_var.value(), &format!("{name}.bn.running_var"))?;
+    let eps = bn.epsilon;
+    let scale: Vec<f64> = g
+        .iter()
+        .zip(&var)
+        .map(|(&g, &v)| f64::from(g) / (f64::from(v) + eps).sqrt())
+        .collect();
+    let shift: Vec<f64> = beta
+        .iter()
+        .zip(&mean)
+        .zip(&scale)
+        .map(|((&b, &m), &s)| f64::from(b) - f64::from(m) * s)
+        .collect();
+    if scale.iter().chain(&shift).any(|v| !v.is_finite()) {
+        return Err(OnnxError::Invalid(format!(
+            "{name}: batch norm statistics give a non-finite scale or shift"
+        )));
+    }
+    Ok((scale, shift))
 }

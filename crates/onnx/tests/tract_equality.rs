@@ -58,6 +58,19 @@ fn paper_vmrd_net() {
 }
 
 #[test]
+fn a_network_folded_for_inference_exports_the_same_function() {
+    // predict and serve fold batch norm before `--backend ort` exports the network
+    let net = randomised(&ModelConfig::tiny_vmrd(64, &["a", "b"]), 9);
+    let x = random_input(3, 64, 10);
+    let plain = burn_outputs(&net, &x, 64);
+    let folded = net.fold_batch_norm();
+    for ((shape, v), expected) in burn_outputs(&folded, &x, 64).iter().zip(&plain) {
+        assert_close(v, shape, expected, "folded burn vs plain burn");
+    }
+    check(&folded, x, 64, "tiny vmrd folded");
+}
+
+#[test]
 fn tiny_nets_with_nearest_upsampling_and_rgbd() {
     let mut cfg = ModelConfig::tiny_vmrd(64, &["a", "b", "c"]);
     cfg.gd.scales = vec![1, 2, 3];

@@ -314,11 +314,14 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
     // burn's rows run on --device: the same weights, read from the file.
     let device = mtgrasp_model::device_from_name(&a.device).context("--device")?;
     let burn = format!("burn {}", a.device.trim().to_ascii_lowercase());
-    let burn_net = if matches!(burn.as_str(), "burn flex" | "burn cpu") {
+    // as predict and serve run it: batch norm folded into the convolutions; the network
+    // as trained (batch norm as its own layer) is timed beside it
+    let burn_unfolded = if matches!(burn.as_str(), "burn flex" | "burn cpu") {
         net.clone()
     } else {
         MultiTaskNet::load(&weights, &device)?
     };
+    let burn_net = burn_unfolded.clone().fold_batch_norm();
 
     println!(
         "mtgrasp bench: {origin}: {}, {size} px; {threads} thread(s); median of {} runs after {} warm-up",
@@ -333,6 +336,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
     let ort: Result<(), String> = Err("not built (cargo build --release --features ort)".into());
     // burn and ONNX Runtime on the same input, batch by batch
     let mut burn_fwd = Vec::new();
+    let mut burn_unfolded_fwd = Vec::new();
     let mut ort_fwd: Vec<Result<Stats, String>> = Vec::new();
     for &b in &a.batch {
         eprintln!("timing {burn} and ONNX Runtime at batch {b} ...");
@@ -341,13 +345,17 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
             burn::tensor::TensorData::new(values.clone(), [b, c, size, size]),
             &device,
         );
-        burn_fwd.push(time_runs(a.warmup, a.runs, || {
-            let out = burn_net.forward(x.clone())?;
-            for t in out.od.into_iter().chain(out.gd) {
-                let _ = t.into_data();
-            }
-            Ok(())
-        })?);
+        let time_burn = |net: &MultiTaskNet| {
+            time_runs(a.warmup, a.runs, || {
+                let out = net.forward(x.clone())?;
+                for t in out.od.into_iter().chain(out.gd) {
+                    let _ = t.into_data();
+                }
+                Ok(())
+            })
+        };
+        burn_fwd.push(time_burn(&burn_net)?);
+        burn_unfolded_fwd.push(time_burn(&burn_unfolded)?);
         #[cfg(feature = "ort")]
         ort_fwd.push(match &ort {
             Ok(session) => time_runs(a.warmup, a.runs, || {
@@ -426,6 +434,13 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
         let floor = Some(flops_per_image * b as f64 / (gemm_rate * 1e9) * 1e3);
         let t = torch_fwd(b);
         row(&format!("forward, {burn}"), b, Ok(burn_fwd[i]), t, floor);
+        row(
+            &format!("forward, {burn}, batch norm not folded"),
+            b,
+            Ok(burn_unfolded_fwd[i]),
+            t,
+            floor,
+        );
         row("forward, ONNX Runtime", b, ort_fwd[i].clone(), t, floor);
         row(
             "forward, PyTorch eager",

@@ -34,7 +34,10 @@ impl Profile {
             format!("conv {k}x{k}")
         };
         let y = self.time(&kind, || m.conv.forward(x));
-        let y = self.time("batch norm", || m.bn.forward(y));
+        let y = match &m.bn {
+            Some(bn) => self.time("batch norm", || bn.forward(y)),
+            None => y,
+        };
         self.time("leaky ReLU", || {
             burn::tensor::activation::leaky_relu(y, m.negative_slope)
         })
