@@ -91,20 +91,31 @@ impl Stats {
     }
 }
 
-fn time_runs(
+/// Times several paths taking turns: every run times each path once, in order, so a slow
+/// phase of a shared machine falls on all of them alike. A path that fails is not run
+/// again and reports its error.
+fn time_in_turn(
     warmup: usize,
     runs: usize,
-    mut f: impl FnMut() -> anyhow::Result<()>,
-) -> anyhow::Result<Stats> {
-    let mut times = Vec::with_capacity(runs);
+    paths: &mut [Box<dyn FnMut() -> anyhow::Result<()> + '_>],
+) -> Vec<anyhow::Result<Stats>> {
+    let mut times: Vec<anyhow::Result<Vec<Duration>>> =
+        paths.iter().map(|_| Ok(Vec::with_capacity(runs))).collect();
     for i in 0..warmup + runs {
-        let t = Instant::now();
-        f()?;
-        if i >= warmup {
-            times.push(t.elapsed());
+        for (f, t) in paths.iter_mut().zip(&mut times) {
+            let Ok(v) = t else { continue };
+            let start = Instant::now();
+            match f() {
+                Ok(()) if i >= warmup => v.push(start.elapsed()),
+                Ok(()) => {}
+                Err(e) => *t = Err(e),
+            }
         }
     }
-    Ok(Stats::of(&times))
+    times
+        .into_iter()
+        .map(|t| t.map(|v| Stats::of(&v)))
+        .collect()
 }
 
 fn check_args(a: &BenchArgs) -> anyhow::Result<()> {
@@ -334,7 +345,8 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
     let ort = mtgrasp_onnx::runtime::OrtNetwork::new(&net, a.threads).map_err(|e| e.to_string());
     #[cfg(not(feature = "ort"))]
     let ort: Result<(), String> = Err("not built (cargo build --release --features ort)".into());
-    // burn and ONNX Runtime on the same input, batch by batch
+    // burn (folded and not) and ONNX Runtime on the same input, batch by batch, taking
+    // turns within every run
     let mut burn_fwd = Vec::new();
     let mut burn_unfolded_fwd = Vec::new();
     let mut ort_fwd: Vec<Result<Stats, String>> = Vec::new();
@@ -345,28 +357,34 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
             burn::tensor::TensorData::new(values.clone(), [b, c, size, size]),
             &device,
         );
-        let time_burn = |net: &MultiTaskNet| {
-            time_runs(a.warmup, a.runs, || {
-                let out = net.forward(x.clone())?;
-                for t in out.od.into_iter().chain(out.gd) {
-                    let _ = t.into_data();
-                }
-                Ok(())
-            })
+        let burn_run = |net: &MultiTaskNet| -> anyhow::Result<()> {
+            let out = net.forward(x.clone())?;
+            for t in out.od.into_iter().chain(out.gd) {
+                let _ = t.into_data();
+            }
+            Ok(())
         };
-        burn_fwd.push(time_burn(&burn_net)?);
-        burn_unfolded_fwd.push(time_burn(&burn_unfolded)?);
+        let mut paths: Vec<Box<dyn FnMut() -> anyhow::Result<()> + '_>> = vec![
+            Box::new(|| burn_run(&burn_net)),
+            Box::new(|| burn_run(&burn_unfolded)),
+        ];
         #[cfg(feature = "ort")]
-        ort_fwd.push(match &ort {
-            Ok(session) => time_runs(a.warmup, a.runs, || {
+        if let Ok(session) = &ort {
+            paths.push(Box::new(|| {
                 session.run(values.clone(), [b, c, size, size])?;
                 Ok(())
-            })
-            .map_err(|e| e.to_string()),
+            }));
+        }
+        let mut stats = time_in_turn(a.warmup, a.runs, &mut paths).into_iter();
+        burn_fwd.push(stats.next().expect("burn's path")?);
+        burn_unfolded_fwd.push(stats.next().expect("burn's unfolded path")?);
+        ort_fwd.push(match &ort {
+            Ok(_) => stats
+                .next()
+                .expect("ONNX Runtime's path")
+                .map_err(|e| e.to_string()),
             Err(e) => Err(e.clone()),
         });
-        #[cfg(not(feature = "ort"))]
-        ort_fwd.push(Err(ort.clone().unwrap_err()));
     }
 
     eprintln!("timing PyTorch (benches/torch_twin.py) ...");
@@ -581,6 +599,38 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn paths_take_turns_and_a_failing_one_keeps_its_error() {
+        let order = std::cell::RefCell::new(Vec::new());
+        let mut calls_b = 0;
+        let mut paths: Vec<Box<dyn FnMut() -> anyhow::Result<()> + '_>> = vec![
+            Box::new(|| {
+                order.borrow_mut().push('a');
+                Ok(())
+            }),
+            Box::new(|| {
+                order.borrow_mut().push('b');
+                calls_b += 1;
+                anyhow::ensure!(calls_b < 3, "b broke");
+                Ok(())
+            }),
+        ];
+        let stats = time_in_turn(1, 3, &mut paths);
+        drop(paths);
+        // one warm-up and three runs: b fails at its third call and is not run again
+        let order: String = order.into_inner().into_iter().collect();
+        assert_eq!(order, "abababa");
+        assert_eq!(stats.len(), 2);
+        assert!(stats[0].is_ok());
+        assert!(
+            stats[1]
+                .as_ref()
+                .unwrap_err()
+                .to_string()
+                .contains("b broke")
+        );
+    }
 
     #[test]
     fn stats_median_of_even_and_odd_counts() {
