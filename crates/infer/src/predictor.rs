@@ -74,12 +74,13 @@ pub struct Predictor {
 }
 
 impl Predictor {
-    /// Wraps a network (its inference copy is taken: batch norm uses running statistics
-    /// and is folded into the convolutions, [`MultiTaskNet::fold_batch_norm`]; an autodiff
-    /// device is unwrapped).
+    /// Wraps a network (its inference copy is taken: batch norm uses running statistics;
+    /// an autodiff device is unwrapped). Batch norm stays a layer of its own: folded into
+    /// the convolutions ([`MultiTaskNet::fold_batch_norm`]) it was no faster on burn-flex
+    /// 0.22 at batch 1 and slower at batch 4 (`mtgrasp bench` times both).
     pub fn new(net: &MultiTaskNet, device: Device, postprocess: PostprocessConfig) -> Self {
         Self {
-            net: net.valid().fold_batch_norm(),
+            net: net.valid(),
             device: device.without_autodiff(),
             #[cfg(feature = "ort")]
             ort: None,
@@ -161,7 +162,7 @@ impl Predictor {
         postprocess: PostprocessConfig,
     ) -> Result<(Self, PathBuf), InferError> {
         let file = resolve_weights(path)?;
-        let net = MultiTaskNet::load(&file, &device)?.fold_batch_norm();
+        let net = MultiTaskNet::load(&file, &device)?;
         Ok((
             Self {
                 net,

@@ -49,9 +49,8 @@ impl ConvBnLeakyConfig {
 ///
 /// For inference the batch norm can be folded into the convolution
 /// ([`ConvBnLeaky::fold_batch_norm`]): `bn` is then `None` and the convolution carries a
-/// bias. A folded block computes the same function in eval mode with one pass over the
-/// activation less, but it cannot be trained and its tensors (`conv.bias`, no `bn.*`) are
-/// not those of a weights file.
+/// bias. A folded block computes the same function in eval mode, but it cannot be trained
+/// and its tensors (`conv.bias`, no `bn.*`) are not those of a weights file.
 #[derive(Module, Debug)]
 pub struct ConvBnLeaky {
     /// Convolution, weight `[c_out, c_in, k, k]`; bias-free unless the batch norm has been
@@ -79,9 +78,9 @@ impl ConvBnLeaky {
     /// The same block in eval mode with its batch norm folded into the convolution:
     /// `w' = w * s`, `b' = (b - mean) * s + beta` per output channel, where
     /// `s = gamma / sqrt(var + eps)` and `b` is the convolution's bias (zero in Darknet).
-    /// burn computes a batch norm as several element-wise passes over the activation and
-    /// adds a convolution's bias in place in one, so the folded block is faster; it agrees
-    /// with the unfolded one to float rounding. A block already folded is returned as is.
+    /// It agrees with the unfolded block to float rounding and skips the batch norm's
+    /// passes over the activation (burn-flex then adds the bias after the convolution). A
+    /// block already folded is returned as is.
     pub fn fold_batch_norm(self) -> Self {
         let Some(bn) = self.bn else {
             return self;

@@ -20,8 +20,8 @@
 //! let out = net.forward(x)?;
 //! let terms = loss(&out, &targets, &LossConfig::default())?;
 //! let grads = terms.total.backward(); // then an optimiser step
-//! // inference (batch norm folded into the convolutions, as mtgrasp-infer runs it)
-//! let eval = net.valid().fold_batch_norm();
+//! // inference
+//! let eval = net.valid();
 //! # let rgb = image::RgbImage::new(1, 1);
 //! let (x, transform) = prepare_input(&rgb, None, &cfg, &Device::flex())?;
 //! let dets = decode(&eval.forward(x)?, &cfg, 0.005)?[0].to_image(&transform);

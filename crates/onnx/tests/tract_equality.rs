@@ -59,7 +59,7 @@ fn paper_vmrd_net() {
 
 #[test]
 fn a_network_folded_for_inference_exports_the_same_function() {
-    // predict and serve fold batch norm before `--backend ort` exports the network
+    // a network folded for burn inference (bench times one) exports the same graph
     let net = randomised(&ModelConfig::tiny_vmrd(64, &["a", "b"]), 9);
     let x = random_input(3, 64, 10);
     let plain = burn_outputs(&net, &x, 64);

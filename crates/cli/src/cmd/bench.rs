@@ -325,14 +325,14 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
     // burn's rows run on --device: the same weights, read from the file.
     let device = mtgrasp_model::device_from_name(&a.device).context("--device")?;
     let burn = format!("burn {}", a.device.trim().to_ascii_lowercase());
-    // as predict and serve run it: batch norm folded into the convolutions; the network
-    // as trained (batch norm as its own layer) is timed beside it
-    let burn_unfolded = if matches!(burn.as_str(), "burn flex" | "burn cpu") {
+    // as predict and serve run it; the same network with its batch norm folded into the
+    // convolutions is timed beside it
+    let burn_net = if matches!(burn.as_str(), "burn flex" | "burn cpu") {
         net.clone()
     } else {
         MultiTaskNet::load(&weights, &device)?
     };
-    let burn_net = burn_unfolded.clone().fold_batch_norm();
+    let burn_folded = burn_net.clone().fold_batch_norm();
 
     println!(
         "mtgrasp bench: {origin}: {}, {size} px; {threads} thread(s); median of {} runs after {} warm-up",
@@ -345,10 +345,10 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
     let ort = mtgrasp_onnx::runtime::OrtNetwork::new(&net, a.threads).map_err(|e| e.to_string());
     #[cfg(not(feature = "ort"))]
     let ort: Result<(), String> = Err("not built (cargo build --release --features ort)".into());
-    // burn (folded and not) and ONNX Runtime on the same input, batch by batch, taking
-    // turns within every run
+    // burn (batch norm folded and not) and ONNX Runtime on the same input, batch by
+    // batch, taking turns within every run
     let mut burn_fwd = Vec::new();
-    let mut burn_unfolded_fwd = Vec::new();
+    let mut burn_folded_fwd = Vec::new();
     let mut ort_fwd: Vec<Result<Stats, String>> = Vec::new();
     for &b in &a.batch {
         eprintln!("timing {burn} and ONNX Runtime at batch {b} ...");
@@ -366,7 +366,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
         };
         let mut paths: Vec<Box<dyn FnMut() -> anyhow::Result<()> + '_>> = vec![
             Box::new(|| burn_run(&burn_net)),
-            Box::new(|| burn_run(&burn_unfolded)),
+            Box::new(|| burn_run(&burn_folded)),
         ];
         #[cfg(feature = "ort")]
         if let Ok(session) = &ort {
@@ -377,7 +377,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
         }
         let mut stats = time_in_turn(a.warmup, a.runs, &mut paths).into_iter();
         burn_fwd.push(stats.next().expect("burn's path")?);
-        burn_unfolded_fwd.push(stats.next().expect("burn's unfolded path")?);
+        burn_folded_fwd.push(stats.next().expect("burn's folded path")?);
         ort_fwd.push(match &ort {
             Ok(_) => stats
                 .next()
@@ -453,9 +453,9 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
         let t = torch_fwd(b);
         row(&format!("forward, {burn}"), b, Ok(burn_fwd[i]), t, floor);
         row(
-            &format!("forward, {burn}, batch norm not folded"),
+            &format!("forward, {burn}, batch norm folded"),
             b,
-            Ok(burn_unfolded_fwd[i]),
+            Ok(burn_folded_fwd[i]),
             t,
             floor,
         );
