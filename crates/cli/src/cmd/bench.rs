@@ -93,7 +93,11 @@ impl Stats {
 
 /// Times several paths taking turns: every run times each path once, in order, so a slow
 /// phase of a shared machine falls on all of them alike. A path that fails is not run
-/// again and reports its error.
+/// again and reports its error. Each turn starts with one untimed call: ONNX Runtime's
+/// worker threads spin for a while after a run, and on two cores the path timed right
+/// after it lost up to 40 % to that spinning (the demo network at batch 4); a pause
+/// instead of the extra call would time every path cold (ONNX Runtime three times slower
+/// on the demo network), not as a robot's loop runs it.
 fn time_in_turn(
     warmup: usize,
     runs: usize,
@@ -104,6 +108,10 @@ fn time_in_turn(
     for i in 0..warmup + runs {
         for (f, t) in paths.iter_mut().zip(&mut times) {
             let Ok(v) = t else { continue };
+            if let Err(e) = f() {
+                *t = Err(e);
+                continue;
+            }
             let start = Instant::now();
             match f() {
                 Ok(()) if i >= warmup => v.push(start.elapsed()),
@@ -618,9 +626,10 @@ mod tests {
         ];
         let stats = time_in_turn(1, 3, &mut paths);
         drop(paths);
-        // one warm-up and three runs: b fails at its third call and is not run again
+        // one warm-up and three runs, each turn an untimed call and a timed one: b fails
+        // at its third call and is not run again
         let order: String = order.into_inner().into_iter().collect();
-        assert_eq!(order, "abababa");
+        assert_eq!(order, "aabbaabaaaa");
         assert_eq!(stats.len(), 2);
         assert!(stats[0].is_ok());
         assert!(
