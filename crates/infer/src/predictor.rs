@@ -76,8 +76,8 @@ pub struct Predictor {
 impl Predictor {
     /// Wraps a network (its inference copy is taken: batch norm uses running statistics;
     /// an autodiff device is unwrapped). Batch norm stays a layer of its own: folded into
-    /// the convolutions ([`MultiTaskNet::fold_batch_norm`]) it was no faster on burn-flex
-    /// 0.22 at batch 1 and slower at batch 4 (`mtgrasp bench` times both).
+    /// the convolutions ([`MultiTaskNet::fold_batch_norm`]) it measured no faster on
+    /// burn-flex 0.22 (`mtgrasp bench` times both).
     pub fn new(net: &MultiTaskNet, device: Device, postprocess: PostprocessConfig) -> Self {
         Self {
             net: net.valid(),

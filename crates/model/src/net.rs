@@ -219,8 +219,8 @@ impl MultiTaskNet {
 
     /// The network for inference with every batch norm folded into its convolution
     /// ([`ConvBnLeaky::fold_batch_norm`]): the same outputs in eval mode to float rounding.
-    /// On burn-flex 0.22 it is no faster at batch 1 and slower at batch 4 (`mtgrasp bench`
-    /// times both), so inference does not use it. A folded network cannot be trained or
+    /// On burn-flex 0.22 it measured no faster (`mtgrasp bench` times both), so inference
+    /// does not use it. A folded network cannot be trained or
     /// saved ([`MultiTaskNet::save`] refuses it); load the weights file again for that.
     pub fn fold_batch_norm(self) -> Self {
         let fold = ConvBnLeaky::fold_batch_norm;
