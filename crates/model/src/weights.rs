@@ -26,10 +26,6 @@ pub const FORMAT_KEY: &str = "mtgrasp.format";
 /// The weights file format written by this version.
 pub const FORMAT_VERSION: &str = "mtgrasp-weights-1";
 
-/// Why a network with folded batch norm ([`MultiTaskNet::fold_batch_norm`]) is not saved.
-const FOLDED_NOT_SAVED: &str = "the network has its batch norm folded into its convolutions \
-     (inference only) and is not saved: save the network it was folded from";
-
 /// The metadata and header of a weights file, read without loading the tensors.
 #[derive(Debug, Clone)]
 pub struct WeightsInfo {
@@ -194,7 +190,12 @@ impl MultiTaskNet {
     /// The network as safetensors bytes, with its configuration and `extra` metadata.
     pub fn to_safetensors_bytes(&self, extra: &[(&str, &str)]) -> Result<Vec<u8>, ModelError> {
         if self.has_folded_batch_norm() {
-            return Err(ModelError::Outputs(FOLDED_NOT_SAVED.into()));
+            // fold_batch_norm's networks are for inference only
+            return Err(ModelError::Outputs(
+                "the network has its batch norm folded into its convolutions (inference \
+                 only) and is not saved: save the network it was folded from"
+                    .into(),
+            ));
         }
         // burn's batch norm keeps its newest running statistics in a per-thread slot until
         // the next forward pass or `valid()` folds them in, and a save reads the folded
@@ -234,9 +235,6 @@ impl MultiTaskNet {
                 path,
                 format!("metadata key {k:?} is reserved"),
             ));
-        }
-        if self.has_folded_batch_norm() {
-            return Err(ModelError::weights(path, FOLDED_NOT_SAVED));
         }
         let bytes = self
             .to_safetensors_bytes(extra)
