@@ -16,6 +16,12 @@ compares its outputs with the twin's.
 
 It prints one JSON object on stdout (see benches/README.md); messages go to stderr.
 
+With `--turns` it times the forward pass on request instead, so that `mtgrasp bench` can
+time PyTorch taking turns with its own paths: it prints a first JSON line (versions and
+the ONNX check), then answers each `forward B` line on stdin with `{"ms": t}` (one
+eval-mode forward at batch B, timed here, so the pipe is not in the time), and `finish`
+with the last line, the report above with `forward_ms` null.
+
 Exit codes: 0 ok; 2 bad arguments or a bad weights file (the message names the file);
 3 torch is not installed; 4 the ONNX outputs differ from the twin's (the JSON is printed
 all the same).
@@ -33,6 +39,8 @@ import time
 
 CONFIG_KEY = "mtgrasp.model_config"
 MAX_STRIDE = 32
+# Largest batch a `--turns` request may ask for, as `mtgrasp bench --batch`.
+MAX_TURN_BATCH = 64
 # Largest weights file read, as crates/model/src/weights.rs (MAX_WEIGHTS_BYTES).
 MAX_WEIGHTS_BYTES = 4 << 30
 
@@ -545,6 +553,33 @@ def time_forward(torch, net, cfg, size, batch, runs, warmup, seed):
     return stats(times)
 
 
+def serve_turns(torch, net, cfg, size, seed, stdin, stdout):
+    """The `--turns` loop: one timed forward per `forward B` line, until `finish` or the
+    end of stdin. Returns whether `finish` came."""
+    inputs = {}
+    net.eval()
+    for line in stdin:
+        words = line.split()
+        if words == ["finish"]:
+            return True
+        if len(words) != 2 or words[0] != "forward" or not words[1].isdigit() \
+                or not 1 <= int(words[1]) <= MAX_TURN_BATCH:
+            raise UsageError(f"--turns: expected 'forward B' (1 <= B <= {MAX_TURN_BATCH}) "
+                             f"or 'finish', got {line.strip()!r}")
+        b = int(words[1])
+        if b not in inputs:
+            g = torch.Generator().manual_seed(seed)
+            inputs[b] = torch.randn(b, cfg.in_channels(), size, size, generator=g)
+        with torch.inference_mode():
+            t0 = time.perf_counter()
+            out = net(inputs[b])
+            dt = time.perf_counter() - t0
+        del out
+        stdout.write(json.dumps({"ms": round(dt * 1000.0, 4)}) + "\n")
+        stdout.flush()
+    return False
+
+
 def time_train_step(torch, net, cfg, size, batch, runs, warmup, seed):
     """One training step: train-mode forward, surrogate loss, backward, Adam step,
     zero_grad; timed whole.
@@ -694,6 +729,9 @@ def parse_args(argv):
     p.add_argument("--train-runs", type=positive_int, default=3,
                    help="timed training steps (default 3)")
     p.add_argument("--seed", type=int, default=0, help="seed of the random inputs (default 0)")
+    p.add_argument("--turns", action="store_true",
+                   help="time forward passes on request from stdin ('forward B', then "
+                        "'finish'; see the module doc) instead of --batch/--runs")
     args = p.parse_args(argv)
     if args.size is not None and args.size % MAX_STRIDE:
         p.error(f"--size must be a multiple of {MAX_STRIDE}, got {args.size}")
@@ -722,18 +760,30 @@ def main(argv=None):
     check = None
     if args.onnx:
         check = onnx_check(torch, net, cfg, size, args.onnx, args.threads, args.seed)
-    forward = {
-        str(b): time_forward(torch, net, cfg, size, b, args.runs, args.warmup, args.seed)
-        for b in args.batch
-    }
+    head = {"torch": torch.__version__, "threads": torch.get_num_threads(), "size": size}
+    if args.turns:
+        print(json.dumps({**head, "onnx_check": check}))
+        sys.stdout.flush()
+        if check is not None and not check["ok"]:
+            return 4
+        try:
+            if not serve_turns(torch, net, cfg, size, args.seed, sys.stdin, sys.stdout):
+                return 0  # stdin closed: the caller is gone or wants nothing more
+        except UsageError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        forward = None
+    else:
+        forward = {
+            str(b): time_forward(torch, net, cfg, size, b, args.runs, args.warmup, args.seed)
+            for b in args.batch
+        }
     train = None
     if args.train_batch > 0:
         train = time_train_step(torch, net, cfg, size, args.train_batch, args.train_runs,
                                 args.warmup, args.seed)
     report = {
-        "torch": torch.__version__,
-        "threads": torch.get_num_threads(),
-        "size": size,
+        **head,
         "forward_ms": forward,
         "train_step_ms": train,
         "sgemm_gflops": sgemm_gflops(torch),

@@ -13,8 +13,42 @@ pub fn randomise_rank1(net: MultiTaskNet, seed: u64) -> MultiTaskNet {
     net.map(&mut Rank1(seed))
 }
 
+/// A fresh network of `cfg` on `device` whose every float tensor is drawn from `seed`
+/// alone: the weights of rank 2 and more uniform in `±1 / sqrt(fan_in)` (the bound of
+/// burn's default Kaiming-uniform initialisation), the rank-1 tensors as
+/// [`randomise_rank1`]. burn's own initialisation draws from one generator per backend,
+/// which tests running in parallel threads share, so the same seed can give different
+/// networks from run to run; this one does not.
+pub fn seeded_net(
+    cfg: &crate::ModelConfig,
+    device: &crate::Device,
+    seed: u64,
+) -> Result<MultiTaskNet, crate::ModelError> {
+    Ok(MultiTaskNet::new(cfg, device)?.map(&mut AllFloats(Rank1(seed))))
+}
+
 /// The mapper: a splitmix64 stream (deterministic, no generator crate needed).
 struct Rank1(u64);
+
+/// [`seeded_net`]'s mapper: every float tensor, rank 1 as [`Rank1`].
+struct AllFloats(Rank1);
+
+impl ModuleMapper for AllFloats {
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        if D == 1 {
+            return self.0.map_float(param);
+        }
+        param.map(|t| {
+            let dims = t.dims();
+            let fan_in: usize = dims[1..].iter().product();
+            let bound = 1.0 / (fan_in.max(1) as f32).sqrt();
+            let v: Vec<f32> = (0..dims.iter().product::<usize>())
+                .map(|_| (2.0 * self.0.next_unit() - 1.0) * bound)
+                .collect();
+            Tensor::from_data(TensorData::new(v, dims), &t.device())
+        })
+    }
+}
 
 impl Rank1 {
     fn next_unit(&mut self) -> f32 {

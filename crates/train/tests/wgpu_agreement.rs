@@ -20,13 +20,20 @@
 //!   comparison: its first step is lr * g / (|g| + eps), which moves a weight whose
 //!   gradient is at the rounding-noise level by up to lr in either direction, depending on
 //!   the sign the noise takes on each backend.)
+//!
+//! The networks are drawn from a fixed seed by `seeded_net`, not by burn's initialisers:
+//! those share one generator with the tests running beside them, so each run compared
+//! another network, and one such draw in CI (the tiny multi-task net) put the stem's
+//! batch-norm scale gradient 1.4e-3 apart, where other draws stay below 5e-6: a network
+//! with a near-constant channel over a batch of 2 divides by a variance near eps. The
+//! fixed draws are measured at 4e-6 (gradient norms) and 6e-7 (weights).
 
 use burn::module::{ModuleVisitor, Param};
 use burn::optim::{GradientsParams, ModuleOptimizer, SgdConfig};
 use burn::tensor::{Gradients, TensorData};
 use mtgrasp_data::augment::AugmentConfig;
 use mtgrasp_geometry::{BBox, GraspRect};
-use mtgrasp_model::testing::{randomise_rank1, wgpu_test_device};
+use mtgrasp_model::testing::{seeded_net, wgpu_test_device};
 use mtgrasp_model::{
     Device, GraspLabel, InputMode, Labels, LossConfig, ModelConfig, Module, MultiTaskNet,
     ObjectLabel, Tensor, build_targets, loss,
@@ -48,9 +55,9 @@ fn wgpu() -> Option<(String, Device)> {
 
 /// A network of `cfg` with weights drawn on flex from `seed`, saved in `dir`.
 fn saved_net(cfg: &ModelConfig, seed: u64, dir: &Path) -> std::path::PathBuf {
-    let flex = Device::flex();
-    flex.seed(seed);
-    let net = randomise_rank1(MultiTaskNet::new(cfg, &flex).unwrap(), seed);
+    // drawn from the seed alone: burn's generator is shared by the tests running beside
+    // this one, and a network drawn from it differed from run to run
+    let net = seeded_net(cfg, &Device::flex(), seed).unwrap();
     let path = dir.join("net.safetensors");
     net.save(&path).unwrap();
     path
@@ -248,16 +255,30 @@ fn one_training_step_agrees_with_flex() {
         }
         assert_eq!(a.grad_norms.len(), b.grad_norms.len(), "{what}");
         assert!(a.grad_norms.iter().any(|g| *g > 0.0), "{what}: no gradient");
-        let mut worst = 0.0f64;
+        let rel: Vec<f64> = a
+            .grad_norms
+            .iter()
+            .zip(&b.grad_norms)
+            .map(|(x, y)| (x - y).abs() / x.max(1e-12))
+            .collect();
+        let mut order: Vec<usize> = (0..rel.len()).collect();
+        order.sort_by(|&i, &j| rel[j].total_cmp(&rel[i]));
+        let worst: Vec<String> = order
+            .iter()
+            .take(5)
+            .map(|&k| format!("#{k} {:.2e} (norm {:.3e})", rel[k], a.grad_norms[k]))
+            .collect();
+        eprintln!(
+            "{what}: worst relative gradient-norm differences: {}",
+            worst.join(", ")
+        );
         for (k, (x, y)) in a.grad_norms.iter().zip(&b.grad_norms).enumerate() {
             let d = (x - y).abs();
-            worst = worst.max(d / x.max(1e-12));
             assert!(
                 d <= 1e-3 * x + 1e-6,
                 "{what}: gradient norm of parameter {k}: flex {x}, wgpu {y}"
             );
         }
-        eprintln!("{what}: worst relative gradient-norm difference {worst:e}");
         assert_weights_close(&a.updated, &b.updated, 5e-6, what);
     }
 }

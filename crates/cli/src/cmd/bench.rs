@@ -91,6 +91,11 @@ impl Stats {
     }
 }
 
+/// A path of [`time_in_turn`]: one call of the measured work, which returns the time it
+/// measured itself (the PyTorch twin, whose pipe is not part of its time) or `None` to be
+/// timed from outside.
+type TimedPath<'a> = Box<dyn FnMut() -> anyhow::Result<Option<Duration>> + 'a>;
+
 /// Times several paths taking turns: every run times each path once, in order, so a slow
 /// phase of a shared machine falls on all of them alike. A path that fails is not run
 /// again and reports its error. Each turn starts with one untimed call: ONNX Runtime's
@@ -101,7 +106,7 @@ impl Stats {
 fn time_in_turn(
     warmup: usize,
     runs: usize,
-    paths: &mut [Box<dyn FnMut() -> anyhow::Result<()> + '_>],
+    paths: &mut [TimedPath<'_>],
 ) -> Vec<anyhow::Result<Stats>> {
     let mut times: Vec<anyhow::Result<Vec<Duration>>> =
         paths.iter().map(|_| Ok(Vec::with_capacity(runs))).collect();
@@ -114,8 +119,8 @@ fn time_in_turn(
             }
             let start = Instant::now();
             match f() {
-                Ok(()) if i >= warmup => v.push(start.elapsed()),
-                Ok(()) => {}
+                Ok(own) if i >= warmup => v.push(own.unwrap_or_else(|| start.elapsed())),
+                Ok(_) => {}
                 Err(e) => *t = Err(e),
             }
         }
@@ -211,71 +216,166 @@ fn burn_sgemm_gflops(dev: &Device) -> f64 {
     2.0 * (n as f64).powi(3) / s / 1e9
 }
 
-/// What the twin printed, or why it did not run.
-fn run_torch_twin(
-    a: &BenchArgs,
-    weights: &Path,
-    onnx: &Path,
-    size: usize,
-    dir: &Path,
-) -> Result<serde_json::Value, String> {
-    if a.python == "none" {
-        return Err("skipped (--python none)".into());
-    }
-    let script = dir.join("torch_twin.py");
-    std::fs::write(&script, TORCH_TWIN)
-        .map_err(|e| format!("writing {}: {e}", script.display()))?;
-    let mut cmd = std::process::Command::new(&a.python);
-    cmd.arg(&script)
-        .arg("--weights")
-        .arg(weights)
-        .arg("--onnx")
-        .arg(onnx)
-        .args(["--size", &size.to_string()])
-        .args([
-            "--batch",
-            &a.batch
-                .iter()
-                .map(|b| b.to_string())
-                .collect::<Vec<_>>()
-                .join(","),
-        ])
-        .args([
-            "--runs",
-            &a.runs.to_string(),
-            "--warmup",
-            &a.warmup.to_string(),
-        ])
-        .args([
-            "--train-batch",
-            &a.train_batch.to_string(),
-            "--train-runs",
-            &a.runs.min(5).to_string(),
-        ]);
-    if let Some(t) = a.threads {
-        cmd.args(["--threads", &t.to_string()]);
-    }
-    let out = cmd
-        .output()
-        .map_err(|e| format!("could not run {}: {e}", a.python))?;
-    let stderr = String::from_utf8_lossy(&out.stderr).trim().to_string();
-    match out.status.code() {
-        Some(0) | Some(4) => {
-            let v: serde_json::Value = serde_json::from_slice(&out.stdout)
-                .map_err(|e| format!("the twin's output is not JSON: {e}"))?;
-            if out.status.code() == Some(4) {
-                return Err(format!(
-                    "the PyTorch twin's outputs differ from the exported graph: {}",
-                    v["onnx_check"]
-                ));
-            }
-            Ok(v)
+/// The PyTorch twin, running with `--turns` so that it takes turns with the other paths:
+/// it answers `forward B` with one forward pass it timed itself, `finish` with the
+/// training step, the SGEMM rate and its versions.
+struct TorchTwin {
+    child: std::process::Child,
+    stdin: std::process::ChildStdin,
+    stdout: std::io::BufReader<std::process::ChildStdout>,
+    /// Where its stderr goes (a file: a pipe nobody reads while it runs could fill up).
+    stderr: std::path::PathBuf,
+}
+
+impl TorchTwin {
+    /// Starts the twin on `weights`, checks it against `onnx`, and waits until it is ready.
+    fn start(
+        a: &BenchArgs,
+        weights: &Path,
+        onnx: &Path,
+        size: usize,
+        dir: &Path,
+    ) -> Result<Self, String> {
+        use std::io::BufRead;
+        use std::process::Stdio;
+        if a.python == "none" {
+            return Err("skipped (--python none)".into());
         }
-        Some(3) => Err(format!("PyTorch not timed: {stderr}")),
-        _ => Err(format!(
-            "the PyTorch twin failed ({}): {stderr}",
-            out.status
-        )),
+        let script = dir.join("torch_twin.py");
+        std::fs::write(&script, TORCH_TWIN)
+            .map_err(|e| format!("writing {}: {e}", script.display()))?;
+        let stderr = dir.join("torch_twin.stderr");
+        let stderr_file = std::fs::File::create(&stderr)
+            .map_err(|e| format!("creating {}: {e}", stderr.display()))?;
+        let mut cmd = std::process::Command::new(&a.python);
+        cmd.arg(&script)
+            .arg("--weights")
+            .arg(weights)
+            .arg("--onnx")
+            .arg(onnx)
+            .args(["--size", &size.to_string(), "--turns"])
+            .args([
+                "--warmup",
+                &a.warmup.to_string(),
+                "--train-batch",
+                &a.train_batch.to_string(),
+                "--train-runs",
+                &a.runs.min(5).to_string(),
+            ])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(stderr_file);
+        if let Some(t) = a.threads {
+            cmd.args(["--threads", &t.to_string()]);
+        }
+        let mut child = cmd
+            .spawn()
+            .map_err(|e| format!("could not run {}: {e}", a.python))?;
+        let stdin = child.stdin.take().expect("piped stdin");
+        let mut stdout = std::io::BufReader::new(child.stdout.take().expect("piped stdout"));
+        let mut line = String::new();
+        let read = stdout.read_line(&mut line);
+        let head = match read {
+            Ok(n) if n > 0 => serde_json::from_str::<serde_json::Value>(&line)
+                .map_err(|e| format!("the twin's first line is not JSON: {e}")),
+            Ok(_) => Err("no output".to_string()),
+            Err(e) => Err(format!("reading its output: {e}")),
+        };
+        let check_failed = head
+            .as_ref()
+            .is_ok_and(|h| h["onnx_check"]["ok"] == serde_json::Value::Bool(false));
+        if head.is_err() || check_failed {
+            drop(stdin);
+            return Err(Self::failure(child, &stderr, head, check_failed));
+        }
+        Ok(TorchTwin {
+            child,
+            stdin,
+            stdout,
+            stderr,
+        })
+    }
+
+    /// Why the twin stopped, from its exit code and its stderr.
+    fn failure(
+        mut child: std::process::Child,
+        stderr: &Path,
+        head: Result<serde_json::Value, String>,
+        check_failed: bool,
+    ) -> String {
+        let status = child.wait();
+        let stderr = std::fs::read_to_string(stderr).unwrap_or_default();
+        let stderr = stderr.trim();
+        if check_failed {
+            return format!(
+                "the PyTorch twin's outputs differ from the exported graph: {}",
+                head.map(|h| h["onnx_check"].clone()).unwrap_or_default()
+            );
+        }
+        match status.as_ref().ok().and_then(|s| s.code()) {
+            Some(3) => format!("PyTorch not timed: {stderr}"),
+            _ => format!(
+                "the PyTorch twin failed ({}, {}): {stderr}",
+                status.map_or_else(|e| e.to_string(), |s| s.to_string()),
+                head.err().unwrap_or_else(|| "stopped".into())
+            ),
+        }
+    }
+
+    /// One forward pass at `batch`, as the twin timed it (the pipe is not in the time).
+    fn forward(&mut self, batch: usize) -> anyhow::Result<Duration> {
+        use std::io::{BufRead, Write};
+        writeln!(self.stdin, "forward {batch}").context("writing to the PyTorch twin")?;
+        self.stdin.flush().context("writing to the PyTorch twin")?;
+        let mut line = String::new();
+        let n = self
+            .stdout
+            .read_line(&mut line)
+            .context("reading the PyTorch twin")?;
+        anyhow::ensure!(n > 0, "the PyTorch twin stopped");
+        let v: serde_json::Value =
+            serde_json::from_str(&line).context("the PyTorch twin's answer is not JSON")?;
+        let ms = v["ms"]
+            .as_f64()
+            .filter(|ms| ms.is_finite() && *ms >= 0.0)
+            .with_context(|| format!("the PyTorch twin answered {}", line.trim()))?;
+        Ok(Duration::from_secs_f64(ms / 1e3))
+    }
+
+    /// Ends the turns: the twin times its training step and the SGEMM rate and prints its
+    /// report (the first line's fields with the rest).
+    fn finish(self) -> Result<serde_json::Value, String> {
+        use std::io::{BufRead, Write};
+        let TorchTwin {
+            mut child,
+            mut stdin,
+            mut stdout,
+            stderr,
+        } = self;
+        let sent = writeln!(stdin, "finish").and_then(|_| stdin.flush());
+        let mut line = String::new();
+        let read = sent.and_then(|_| stdout.read_line(&mut line));
+        // the twin exits after its report, or on the end of its input where it had none
+        drop(stdin);
+        let report = match read {
+            Ok(n) if n > 0 => serde_json::from_str::<serde_json::Value>(&line)
+                .map_err(|e| format!("the twin's report is not JSON: {e}")),
+            Ok(_) => Err("no report".to_string()),
+            Err(e) => Err(format!("talking to it: {e}")),
+        };
+        match report {
+            Ok(r) if r.is_object() => {
+                let _ = child.wait();
+                Ok(r)
+            }
+            Ok(_) => Err(Self::failure(
+                child,
+                &stderr,
+                Err("its report is not a JSON object".into()),
+                false,
+            )),
+            Err(e) => Err(Self::failure(child, &stderr, Err(e), false)),
+        }
     }
 }
 
@@ -358,21 +458,24 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
     let mut burn_fwd = Vec::new();
     let mut burn_folded_fwd = Vec::new();
     let mut ort_fwd: Vec<Result<Stats, String>> = Vec::new();
+    eprintln!("starting PyTorch (benches/torch_twin.py) ...");
+    let mut twin = TorchTwin::start(&a, &weights, &onnx, size, dir.path());
+    let mut torch_fwd_stats: Vec<Result<Stats, String>> = Vec::new();
     for &b in &a.batch {
-        eprintln!("timing {burn} and ONNX Runtime at batch {b} ...");
+        eprintln!("timing {burn}, ONNX Runtime and PyTorch at batch {b}, taking turns ...");
         let values = bench_values(b * c * size * size);
         let x: Tensor<4> = Tensor::from_data(
             burn::tensor::TensorData::new(values.clone(), [b, c, size, size]),
             &device,
         );
-        let burn_run = |net: &MultiTaskNet| -> anyhow::Result<()> {
+        let burn_run = |net: &MultiTaskNet| -> anyhow::Result<Option<Duration>> {
             let out = net.forward(x.clone())?;
             for t in out.od.into_iter().chain(out.gd) {
                 let _ = t.into_data();
             }
-            Ok(())
+            Ok(None)
         };
-        let mut paths: Vec<Box<dyn FnMut() -> anyhow::Result<()> + '_>> = vec![
+        let mut paths: Vec<TimedPath<'_>> = vec![
             Box::new(|| burn_run(&burn_net)),
             Box::new(|| burn_run(&burn_folded)),
         ];
@@ -380,10 +483,14 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
         if let Ok(session) = &ort {
             paths.push(Box::new(|| {
                 session.run(values.clone(), [b, c, size, size])?;
-                Ok(())
+                Ok(None)
             }));
         }
+        if let Ok(t) = &mut twin {
+            paths.push(Box::new(move || t.forward(b).map(Some)));
+        }
         let mut stats = time_in_turn(a.warmup, a.runs, &mut paths).into_iter();
+        drop(paths); // gives the twin back
         burn_fwd.push(stats.next().expect("burn's path")?);
         burn_folded_fwd.push(stats.next().expect("burn's folded path")?);
         ort_fwd.push(match &ort {
@@ -393,16 +500,17 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
                 .map_err(|e| e.to_string()),
             Err(e) => Err(e.clone()),
         });
+        torch_fwd_stats.push(match &twin {
+            Ok(_) => stats
+                .next()
+                .expect("PyTorch's path")
+                .map_err(|e| e.to_string()),
+            Err(e) => Err(e.clone()),
+        });
     }
 
-    eprintln!("timing PyTorch (benches/torch_twin.py) ...");
-    let torch = run_torch_twin(&a, &weights, &onnx, size, dir.path());
-    let torch_fwd = |b: usize| -> Option<Stats> {
-        torch
-            .as_ref()
-            .ok()
-            .and_then(|v| Stats::from_json(&v["forward_ms"][b.to_string()]))
-    };
+    let torch = twin.and_then(TorchTwin::finish);
+    let torch_fwd = |i: usize| -> Option<Stats> { torch_fwd_stats[i].as_ref().ok().copied() };
     let torch_gflops = torch.as_ref().ok().and_then(|v| v["sgemm_gflops"].as_f64());
     let gemm_rate = burn_gflops.max(torch_gflops.unwrap_or(0.0));
 
@@ -458,7 +566,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
     };
     for (i, &b) in a.batch.iter().enumerate() {
         let floor = Some(flops_per_image * b as f64 / (gemm_rate * 1e9) * 1e3);
-        let t = torch_fwd(b);
+        let t = torch_fwd(i);
         row(&format!("forward, {burn}"), b, Ok(burn_fwd[i]), t, floor);
         row(
             &format!("forward, {burn}, batch norm folded"),
@@ -471,13 +579,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
         row(
             "forward, PyTorch eager",
             b,
-            t.ok_or_else(|| {
-                torch
-                    .as_ref()
-                    .err()
-                    .cloned()
-                    .unwrap_or_else(|| "no timing".into())
-            }),
+            torch_fwd_stats[i].clone(),
             t,
             floor,
         );
@@ -612,16 +714,16 @@ mod tests {
     fn paths_take_turns_and_a_failing_one_keeps_its_error() {
         let order = std::cell::RefCell::new(Vec::new());
         let mut calls_b = 0;
-        let mut paths: Vec<Box<dyn FnMut() -> anyhow::Result<()> + '_>> = vec![
+        let mut paths: Vec<TimedPath<'_>> = vec![
             Box::new(|| {
                 order.borrow_mut().push('a');
-                Ok(())
+                Ok(None)
             }),
             Box::new(|| {
                 order.borrow_mut().push('b');
                 calls_b += 1;
                 anyhow::ensure!(calls_b < 3, "b broke");
-                Ok(())
+                Ok(None)
             }),
         ];
         let stats = time_in_turn(1, 3, &mut paths);
@@ -639,6 +741,16 @@ mod tests {
                 .to_string()
                 .contains("b broke")
         );
+    }
+
+    #[test]
+    fn a_path_that_times_itself_is_given_its_own_time() {
+        let mut paths: Vec<TimedPath<'_>> = vec![Box::new(|| {
+            std::thread::sleep(Duration::from_millis(2));
+            Ok(Some(Duration::from_micros(700)))
+        })];
+        let s = time_in_turn(1, 3, &mut paths).pop().unwrap().unwrap();
+        assert_eq!((s.median, s.min, s.max), (0.7, 0.7, 0.7));
     }
 
     #[test]
