@@ -236,7 +236,6 @@ impl TorchTwin {
         size: usize,
         dir: &Path,
     ) -> Result<Self, String> {
-        use std::io::BufRead;
         use std::process::Stdio;
         if a.python == "none" {
             return Err("skipped (--python none)".into());
@@ -271,22 +270,12 @@ impl TorchTwin {
         let mut child = cmd
             .spawn()
             .map_err(|e| format!("could not run {}: {e}", a.python))?;
-        let stdin = child.stdin.take().expect("piped stdin");
+        let mut stdin = child.stdin.take().expect("piped stdin");
         let mut stdout = std::io::BufReader::new(child.stdout.take().expect("piped stdout"));
-        let mut line = String::new();
-        let read = stdout.read_line(&mut line);
-        let head = match read {
-            Ok(n) if n > 0 => serde_json::from_str::<serde_json::Value>(&line)
-                .map_err(|e| format!("the twin's first line is not JSON: {e}")),
-            Ok(_) => Err("no output".to_string()),
-            Err(e) => Err(format!("reading its output: {e}")),
-        };
-        let check_failed = head
-            .as_ref()
-            .is_ok_and(|h| h["onnx_check"]["ok"] == serde_json::Value::Bool(false));
-        if head.is_err() || check_failed {
+        let head = exchange(&mut stdin, &mut stdout, None);
+        if head.as_ref().map_or(true, check_failed) {
             drop(stdin);
-            return Err(Self::failure(child, &stderr, head, check_failed));
+            return Err(Self::failure(child, &stderr, head));
         }
         Ok(TorchTwin {
             child,
@@ -296,73 +285,59 @@ impl TorchTwin {
         })
     }
 
-    /// Why the twin stopped, from its exit code and its stderr.
+    /// Why the twin stopped, from its last line (`last`: a failed ONNX check, or why no
+    /// usable line came), its exit code and its stderr.
     fn failure(
         mut child: std::process::Child,
         stderr: &Path,
-        head: Result<serde_json::Value, String>,
-        check_failed: bool,
+        last: Result<serde_json::Value, String>,
     ) -> String {
         let status = child.wait();
         let stderr = std::fs::read_to_string(stderr).unwrap_or_default();
         let stderr = stderr.trim();
-        if check_failed {
-            return format!(
+        match last {
+            Ok(h) if check_failed(&h) => format!(
                 "the PyTorch twin's outputs differ from the exported graph: {}",
-                head.map(|h| h["onnx_check"].clone()).unwrap_or_default()
-            );
-        }
-        match status.as_ref().ok().and_then(|s| s.code()) {
-            Some(3) => format!("PyTorch not timed: {stderr}"),
-            _ => format!(
+                h["onnx_check"]
+            ),
+            _ if status.as_ref().ok().and_then(|s| s.code()) == Some(3) => {
+                format!("PyTorch not timed: {stderr}")
+            }
+            last => format!(
                 "the PyTorch twin failed ({}, {}): {stderr}",
                 status.map_or_else(|e| e.to_string(), |s| s.to_string()),
-                head.err().unwrap_or_else(|| "stopped".into())
+                last.err().unwrap_or_else(|| "stopped".into())
             ),
         }
     }
 
     /// One forward pass at `batch`, as the twin timed it (the pipe is not in the time).
     fn forward(&mut self, batch: usize) -> anyhow::Result<Duration> {
-        use std::io::{BufRead, Write};
-        writeln!(self.stdin, "forward {batch}").context("writing to the PyTorch twin")?;
-        self.stdin.flush().context("writing to the PyTorch twin")?;
-        let mut line = String::new();
-        let n = self
-            .stdout
-            .read_line(&mut line)
-            .context("reading the PyTorch twin")?;
-        anyhow::ensure!(n > 0, "the PyTorch twin stopped");
-        let v: serde_json::Value =
-            serde_json::from_str(&line).context("the PyTorch twin's answer is not JSON")?;
+        let v = exchange(
+            &mut self.stdin,
+            &mut self.stdout,
+            Some(&format!("forward {batch}")),
+        )
+        .map_err(|e| anyhow::anyhow!("the PyTorch twin {e}"))?;
         let ms = v["ms"]
             .as_f64()
             .filter(|ms| ms.is_finite() && *ms >= 0.0)
-            .with_context(|| format!("the PyTorch twin answered {}", line.trim()))?;
+            .with_context(|| format!("the PyTorch twin answered {v}"))?;
         Ok(Duration::from_secs_f64(ms / 1e3))
     }
 
     /// Ends the turns: the twin times its training step and the SGEMM rate and prints its
     /// report (the first line's fields with the rest).
     fn finish(self) -> Result<serde_json::Value, String> {
-        use std::io::{BufRead, Write};
         let TorchTwin {
             mut child,
             mut stdin,
             mut stdout,
             stderr,
         } = self;
-        let sent = writeln!(stdin, "finish").and_then(|_| stdin.flush());
-        let mut line = String::new();
-        let read = sent.and_then(|_| stdout.read_line(&mut line));
+        let report = exchange(&mut stdin, &mut stdout, Some("finish"));
         // the twin exits after its report, or on the end of its input where it had none
         drop(stdin);
-        let report = match read {
-            Ok(n) if n > 0 => serde_json::from_str::<serde_json::Value>(&line)
-                .map_err(|e| format!("the twin's report is not JSON: {e}")),
-            Ok(_) => Err("no report".to_string()),
-            Err(e) => Err(format!("talking to it: {e}")),
-        };
         match report {
             Ok(r) if r.is_object() => {
                 let _ = child.wait();
@@ -371,11 +346,53 @@ impl TorchTwin {
             Ok(_) => Err(Self::failure(
                 child,
                 &stderr,
-                Err("its report is not a JSON object".into()),
-                false,
+                Err("sent a report that is not a JSON object".into()),
             )),
-            Err(e) => Err(Self::failure(child, &stderr, Err(e), false)),
+            Err(e) => Err(Self::failure(child, &stderr, Err(e))),
         }
+    }
+}
+
+/// Sends `command` to the twin (none: only reads) and reads its one-line JSON answer; the
+/// error reads after "the PyTorch twin".
+fn exchange(
+    stdin: &mut std::process::ChildStdin,
+    stdout: &mut std::io::BufReader<std::process::ChildStdout>,
+    command: Option<&str>,
+) -> Result<serde_json::Value, String> {
+    use std::io::{BufRead, Write};
+    if let Some(c) = command {
+        writeln!(stdin, "{c}")
+            .and_then(|_| stdin.flush())
+            .map_err(|e| format!("could not be written to: {e}"))?;
+    }
+    let mut line = String::new();
+    match stdout.read_line(&mut line) {
+        Ok(0) => Err("stopped".into()),
+        Ok(_) => serde_json::from_str(&line)
+            .map_err(|e| format!("answered with no JSON ({e}): {}", line.trim())),
+        Err(e) => Err(format!("could not be read: {e}")),
+    }
+}
+
+/// Whether the twin's first line reports a failed ONNX check.
+fn check_failed(head: &serde_json::Value) -> bool {
+    head["onnx_check"]["ok"] == serde_json::Value::Bool(false)
+}
+
+/// The stats of the next path timed in [`time_in_turn`] if `path` was set up and timed,
+/// else why it was not.
+fn next_stats<T>(
+    stats: &mut impl Iterator<Item = anyhow::Result<Stats>>,
+    path: &Result<T, String>,
+    what: &str,
+) -> Result<Stats, String> {
+    match path {
+        Ok(_) => stats
+            .next()
+            .unwrap_or_else(|| panic!("{what}'s path"))
+            .map_err(|e| e.to_string()),
+        Err(e) => Err(e.clone()),
     }
 }
 
@@ -493,20 +510,8 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
         drop(paths); // gives the twin back
         burn_fwd.push(stats.next().expect("burn's path")?);
         burn_folded_fwd.push(stats.next().expect("burn's folded path")?);
-        ort_fwd.push(match &ort {
-            Ok(_) => stats
-                .next()
-                .expect("ONNX Runtime's path")
-                .map_err(|e| e.to_string()),
-            Err(e) => Err(e.clone()),
-        });
-        torch_fwd_stats.push(match &twin {
-            Ok(_) => stats
-                .next()
-                .expect("PyTorch's path")
-                .map_err(|e| e.to_string()),
-            Err(e) => Err(e.clone()),
-        });
+        ort_fwd.push(next_stats(&mut stats, &ort, "ONNX Runtime"));
+        torch_fwd_stats.push(next_stats(&mut stats, &twin, "PyTorch"));
     }
 
     let torch = twin.and_then(TorchTwin::finish);
