@@ -11,7 +11,9 @@
 //!   - a Cornell point cloud `pcdNNNN.txt` / `.pcd` ([`crate::cornell::read_pcd_depth`]).
 //! - [`save_depth_png_mm`], [`save_depth_tiff`], [`save_rgb`]: atomic writers.
 //!
-//! A missing, corrupt or truncated file is a [`DataError`] naming the file.
+//! A missing, corrupt or truncated file is a [`DataError`] naming the file: images are
+//! decoded to their end ([`check_complete`]), so a JPEG cut short or whose header claims
+//! more pixels than its data holds is refused rather than filled with grey.
 
 use crate::DataError;
 use crate::atomic::write_atomic_bytes;
@@ -277,9 +279,353 @@ fn decode_image(
         .into_dimensions()
         .map_err(|e| DataError::file(path, format!("cannot read image header: {e}")))?;
     check_image_size(path, w, h)?;
+    check_complete(bytes).map_err(|m| DataError::file(path, m))?;
     reader("decode the")?
         .decode()
         .map_err(|e| DataError::file(path, format!("cannot decode image: {e}")))
+}
+
+/// Checks that an image file's data reaches as far as its header claims, so that a cut
+/// file or a header claiming more pixels than the data holds is an error, not an image
+/// whose rest the decoder fills with grey (the `image` crate's JPEG decoder, zune-jpeg,
+/// does so silently). A JPEG must end with its end-of-image marker, and each scan of a
+/// baseline (Huffman, sequential) JPEG must hold every block its header's size needs
+/// (the entropy-coded data is walked symbol by symbol, without decoding pixels);
+/// progressive and arithmetic-coded JPEGs are checked for the marker only. PNG and TIFF
+/// decoders already fail on missing data. The message says what is missing.
+pub fn check_complete(bytes: &[u8]) -> Result<(), String> {
+    if bytes.starts_with(&[0xFF, 0xD8]) {
+        jpeg_scan::check(bytes)
+    } else {
+        Ok(())
+    }
+}
+
+/// The walk of a JPEG's markers and baseline scans behind [`check_complete`].
+mod jpeg_scan {
+    /// A canonical Huffman table (JPEG F.2.2.3): per code length, the largest code, and
+    /// where its symbols start.
+    #[derive(Clone)]
+    struct Huffman {
+        max_code: [i32; 17],
+        val_ptr: [i32; 17],
+        min_code: [i32; 17],
+        values: Vec<u8>,
+    }
+
+    impl Huffman {
+        fn new(counts: &[u8; 16], values: Vec<u8>) -> Self {
+            let (mut max_code, mut val_ptr, mut min_code) = ([-1; 17], [0; 17], [0; 17]);
+            let (mut code, mut k) = (0i32, 0i32);
+            for len in 1..=16 {
+                let n = i32::from(counts[len - 1]);
+                if n > 0 {
+                    val_ptr[len] = k;
+                    min_code[len] = code;
+                    code += n;
+                    k += n;
+                    max_code[len] = code - 1;
+                }
+                code <<= 1;
+            }
+            Self {
+                max_code,
+                val_ptr,
+                min_code,
+                values,
+            }
+        }
+    }
+
+    /// Why a scan stopped.
+    enum Stop {
+        /// The entropy-coded data ended (a marker or the end of the file).
+        OutOfData,
+        /// A code no table holds.
+        Corrupt(&'static str),
+    }
+
+    /// Bits of the entropy-coded data, `FF 00` unstuffed; a marker ends the data.
+    struct Bits<'a> {
+        data: &'a [u8],
+        pos: usize,
+        byte: u8,
+        left: u8,
+    }
+
+    impl Bits<'_> {
+        fn bit(&mut self) -> Result<u8, Stop> {
+            if self.left == 0 {
+                let b = *self.data.get(self.pos).ok_or(Stop::OutOfData)?;
+                if b == 0xFF {
+                    match self.data.get(self.pos + 1) {
+                        Some(0x00) => self.pos += 2,
+                        _ => return Err(Stop::OutOfData),
+                    }
+                } else {
+                    self.pos += 1;
+                }
+                self.byte = b;
+                self.left = 8;
+            }
+            self.left -= 1;
+            Ok((self.byte >> self.left) & 1)
+        }
+
+        fn skip(&mut self, n: u8) -> Result<(), Stop> {
+            for _ in 0..n {
+                self.bit()?;
+            }
+            Ok(())
+        }
+
+        fn decode(&mut self, t: &Huffman) -> Result<u8, Stop> {
+            let mut code = 0i32;
+            for len in 1..=16 {
+                code = (code << 1) | i32::from(self.bit()?);
+                if code <= t.max_code[len] {
+                    let i = t.val_ptr[len] + code - t.min_code[len];
+                    return t
+                        .values
+                        .get(i as usize)
+                        .copied()
+                        .ok_or(Stop::Corrupt("a Huffman code beyond its table"));
+                }
+            }
+            Err(Stop::Corrupt("a Huffman code no table holds"))
+        }
+
+        /// Drops the bits left in the current byte and, at a restart, the `RSTn` marker.
+        fn restart(&mut self) -> Result<(), Stop> {
+            self.left = 0;
+            match (self.data.get(self.pos), self.data.get(self.pos + 1)) {
+                (Some(0xFF), Some(0xD0..=0xD7)) => {
+                    self.pos += 2;
+                    Ok(())
+                }
+                _ => Err(Stop::OutOfData),
+            }
+        }
+    }
+
+    /// A frame component: id, sampling factors.
+    #[derive(Clone, Copy)]
+    struct Component {
+        id: u8,
+        h: usize,
+        v: usize,
+    }
+
+    fn u16_at(b: &[u8], i: usize) -> Option<usize> {
+        Some(usize::from(u16::from_be_bytes([
+            *b.get(i)?,
+            *b.get(i + 1)?,
+        ])))
+    }
+
+    pub(super) fn check(b: &[u8]) -> Result<(), String> {
+        let truncated = |what: &str| format!("truncated JPEG: {what}");
+        let mut dc: [Option<Huffman>; 4] = Default::default();
+        let mut ac: [Option<Huffman>; 4] = Default::default();
+        let mut frame: Option<(usize, usize, Vec<Component>, bool)> = None;
+        let mut restart_interval = 0usize;
+        let mut i = 2;
+        loop {
+            // The next marker (fill bytes FF FF allowed).
+            if i >= b.len() {
+                return Err(truncated(
+                    "the file ends before its end-of-image marker (FF D9)",
+                ));
+            }
+            if b[i] != 0xFF {
+                return Err(format!("corrupt JPEG: no marker at byte {i}"));
+            }
+            while b.get(i + 1) == Some(&0xFF) {
+                i += 1;
+            }
+            let Some(&m) = b.get(i + 1) else {
+                return Err(truncated(
+                    "the file ends before its end-of-image marker (FF D9)",
+                ));
+            };
+            i += 2;
+            match m {
+                0xD9 => return Ok(()),
+                0xD0..=0xD7 | 0x01 => continue,
+                _ => {}
+            }
+            let len = u16_at(b, i).ok_or_else(|| truncated("a marker segment is cut"))?;
+            let seg = b
+                .get(i + 2..i + len.max(2))
+                .ok_or_else(|| truncated("a marker segment is cut"))?;
+            i += len.max(2);
+            match m {
+                0xC4 => {
+                    let mut s = seg;
+                    while s.len() >= 17 {
+                        let (class, id) = (s[0] >> 4, usize::from(s[0] & 15) % 4);
+                        let counts: [u8; 16] = s[1..17].try_into().unwrap_or([0; 16]);
+                        let n: usize = counts.iter().map(|&c| usize::from(c)).sum();
+                        let values = s
+                            .get(17..17 + n)
+                            .ok_or("corrupt JPEG: a cut Huffman table")?;
+                        let t = Huffman::new(&counts, values.to_vec());
+                        if class == 0 {
+                            dc[id] = Some(t);
+                        } else {
+                            ac[id] = Some(t);
+                        }
+                        s = &s[17 + n..];
+                    }
+                }
+                0xDD => restart_interval = u16_at(seg, 0).unwrap_or(0),
+                0xC0..=0xCF if !matches!(m, 0xC4 | 0xC8 | 0xCC) => {
+                    let height = u16_at(seg, 1).ok_or("corrupt JPEG: a cut frame header")?;
+                    let width = u16_at(seg, 3).ok_or("corrupt JPEG: a cut frame header")?;
+                    let n = usize::from(*seg.get(5).ok_or("corrupt JPEG: a cut frame header")?);
+                    let comps = (0..n)
+                        .map(|c| {
+                            let at = 6 + 3 * c;
+                            let hv = *seg.get(at + 1)?;
+                            Some(Component {
+                                id: *seg.get(at)?,
+                                h: usize::from(hv >> 4).max(1),
+                                v: usize::from(hv & 15).max(1),
+                            })
+                        })
+                        .collect::<Option<Vec<_>>>()
+                        .ok_or("corrupt JPEG: a cut frame header")?;
+                    // Only baseline and extended sequential Huffman frames are walked.
+                    frame = Some((width, height, comps, matches!(m, 0xC0 | 0xC1)));
+                }
+                0xDA => {
+                    let end = match &frame {
+                        Some((w, h, comps, true)) if *w > 0 && *h > 0 => {
+                            scan(b, i, seg, *w, *h, comps, &dc, &ac, restart_interval)?
+                        }
+                        // Progressive or arithmetic: skip to the next marker.
+                        _ => skip_entropy(b, i),
+                    };
+                    i = end;
+                }
+                _ => {}
+            }
+        }
+    }
+
+    /// The first byte after the entropy-coded data starting at `i`: the next marker that
+    /// is not a restart (or the end of the file).
+    fn skip_entropy(b: &[u8], mut i: usize) -> usize {
+        while i + 1 < b.len() {
+            if b[i] == 0xFF && !matches!(b[i + 1], 0x00 | 0xD0..=0xD7) {
+                return i;
+            }
+            i += 1;
+        }
+        b.len()
+    }
+
+    /// Walks the scan whose header is `seg` and whose data starts at `start`: every block
+    /// of every MCU the frame's size needs must be there. Returns where the data ends.
+    #[allow(clippy::too_many_arguments)]
+    fn scan(
+        b: &[u8],
+        start: usize,
+        seg: &[u8],
+        width: usize,
+        height: usize,
+        comps: &[Component],
+        dc: &[Option<Huffman>; 4],
+        ac: &[Option<Huffman>; 4],
+        restart_interval: usize,
+    ) -> Result<usize, String> {
+        let corrupt = |what: &str| format!("corrupt JPEG: {what}");
+        let ns = usize::from(*seg.first().ok_or_else(|| corrupt("a cut scan header"))?);
+        let hmax = comps.iter().map(|c| c.h).max().unwrap_or(1);
+        let vmax = comps.iter().map(|c| c.v).max().unwrap_or(1);
+        // (blocks of this component in one MCU, dc table, ac table)
+        let mut parts = Vec::new();
+        let mut single = None;
+        for k in 0..ns {
+            let id = *seg
+                .get(1 + 2 * k)
+                .ok_or_else(|| corrupt("a cut scan header"))?;
+            let t = *seg
+                .get(2 + 2 * k)
+                .ok_or_else(|| corrupt("a cut scan header"))?;
+            let c = comps
+                .iter()
+                .find(|c| c.id == id)
+                .ok_or_else(|| corrupt("a scan names a component the frame lacks"))?;
+            let d = dc[usize::from(t >> 4) % 4]
+                .as_ref()
+                .ok_or_else(|| corrupt("a scan uses a DC table that was never defined"))?;
+            let a = ac[usize::from(t & 15) % 4]
+                .as_ref()
+                .ok_or_else(|| corrupt("a scan uses an AC table that was never defined"))?;
+            let blocks = if ns == 1 { 1 } else { c.h * c.v };
+            parts.push((blocks, d, a));
+            single = Some(*c);
+        }
+        let mcus = match (ns, single) {
+            (1, Some(c)) => {
+                let cw = (width * c.h).div_ceil(hmax);
+                let ch = (height * c.v).div_ceil(vmax);
+                cw.div_ceil(8) * ch.div_ceil(8)
+            }
+            _ => width.div_ceil(8 * hmax) * height.div_ceil(8 * vmax),
+        };
+        let mut bits = Bits {
+            data: b,
+            pos: start,
+            byte: 0,
+            left: 0,
+        };
+        for n in 0..mcus {
+            if restart_interval > 0 && n > 0 && n % restart_interval == 0 {
+                bits.restart()
+                    .map_err(|_| missing(n, mcus, width, height))?;
+            }
+            for (blocks, d, a) in &parts {
+                for _ in 0..*blocks {
+                    block(&mut bits, d, a).map_err(|e| match e {
+                        Stop::OutOfData => missing(n, mcus, width, height),
+                        Stop::Corrupt(what) => corrupt(what),
+                    })?;
+                }
+            }
+        }
+        Ok(skip_entropy(b, bits.pos))
+    }
+
+    fn block(bits: &mut Bits<'_>, dc: &Huffman, ac: &Huffman) -> Result<(), Stop> {
+        let s = bits.decode(dc)?;
+        bits.skip(s.min(16))?;
+        let mut k = 1;
+        while k < 64 {
+            let rs = bits.decode(ac)?;
+            let (r, s) = (rs >> 4, rs & 15);
+            if s == 0 {
+                if r != 15 {
+                    break;
+                }
+                k += 16;
+                continue;
+            }
+            k += usize::from(r);
+            bits.skip(s)?;
+            k += 1;
+        }
+        Ok(())
+    }
+
+    fn missing(n: usize, mcus: usize, width: usize, height: usize) -> String {
+        format!(
+            "truncated JPEG: the header claims {width}x{height} pixels, but the data ends \
+             after {n} of its {mcus} blocks of pixels ({:.0} %)",
+            100.0 * n as f64 / mcus.max(1) as f64
+        )
+    }
 }
 
 /// Reads the size `(width, height)` of an image from its header, without decoding it.
@@ -566,6 +912,149 @@ mod tests {
         let e = decode_rgb(&jpeg, Path::new("bomb.jpg")).unwrap_err();
         assert!(e.to_string().contains("7680x10240"), "{e}");
         assert!(t.elapsed().as_secs_f64() < 1.0);
+    }
+
+    /// A textured `w x h` JPEG (every block holds data), colour or grey.
+    fn jpeg(w: u32, h: u32, grey: bool) -> Vec<u8> {
+        let px: Vec<u8> = (0..w * h)
+            .flat_map(|i| {
+                let (x, y) = (i % w, i / w);
+                [
+                    (x * 7 % 256) as u8,
+                    (y * 3 % 256) as u8,
+                    ((x ^ y) % 256) as u8,
+                ]
+            })
+            .collect();
+        let mut out = Vec::new();
+        let mut enc = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 90);
+        if grey {
+            let g: Vec<u8> = px.chunks(3).map(|c| c[0] / 2 + c[1] / 2).collect();
+            enc.encode(&g, w, h, image::ExtendedColorType::L8).unwrap();
+        } else {
+            enc.encode(&px, w, h, image::ExtendedColorType::Rgb8)
+                .unwrap();
+        }
+        out
+    }
+
+    /// `bytes` with its frame header (SOF0) claiming `w x h`.
+    fn claiming(mut bytes: Vec<u8>, w: u16, h: u16) -> Vec<u8> {
+        let sof = bytes.windows(2).position(|m| m == [0xFF, 0xC0]).unwrap();
+        bytes[sof + 5..sof + 7].copy_from_slice(&h.to_be_bytes());
+        bytes[sof + 7..sof + 9].copy_from_slice(&w.to_be_bytes());
+        bytes
+    }
+
+    #[test]
+    fn whole_jpegs_pass_the_completeness_check() {
+        for (w, h, grey) in [
+            (64, 48, false),
+            (1, 1, false),
+            (33, 17, true),
+            (200, 150, false),
+        ] {
+            let b = jpeg(w, h, grey);
+            assert_eq!(check_complete(&b), Ok(()), "{w}x{h} grey {grey}");
+            assert_eq!(
+                decode_rgb(&b, Path::new("a.jpg")).unwrap().dimensions(),
+                (w, h)
+            );
+        }
+        // A flat image (the shortest possible blocks) and bytes after the end marker.
+        let mut flat = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new(&mut flat)
+            .encode(
+                &[128u8; 48 * 32 * 3],
+                48,
+                32,
+                image::ExtendedColorType::Rgb8,
+            )
+            .unwrap();
+        assert_eq!(check_complete(&flat), Ok(()));
+        flat.extend_from_slice(b"trailing bytes");
+        assert_eq!(check_complete(&flat), Ok(()));
+        // A header claiming less than the data holds decodes what it claims.
+        assert_eq!(
+            check_complete(&claiming(jpeg(64, 48, false), 32, 16)),
+            Ok(())
+        );
+        // Not a JPEG: nothing to walk here (PNG and TIFF decoders check their data).
+        assert_eq!(check_complete(b"\x89PNG"), Ok(()));
+    }
+
+    /// Finding 5 of issue #29: a JPEG cut in half decoded to an image whose rest was grey,
+    /// and one whose header claims 4000 x 4000 over 1040 x 780 pixels of data decoded at
+    /// 4000 x 4000. Both are errors naming the file and what is missing.
+    #[test]
+    fn a_cut_jpeg_or_a_header_claiming_more_than_the_data_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let whole = jpeg(1040, 780, false);
+        let half = whole[..whole.len() / 2].to_vec();
+        let e = check_complete(&half).unwrap_err();
+        assert!(e.contains("truncated JPEG"), "{e}");
+        let p = dir.path().join("half.jpg");
+        std::fs::write(&p, &half).unwrap();
+        for e in [load_rgb(&p).unwrap_err(), load_network_rgb(&p).unwrap_err()] {
+            assert_eq!(e.path, p);
+            assert!(e.message.contains("truncated JPEG"), "{e}");
+        }
+        let e = decode_rgb(&half, Path::new("frame")).unwrap_err();
+        assert!(e.to_string().contains("frame"), "{e}");
+        // The header claims more: the data (whose end marker is there) ends early.
+        let big = claiming(whole.clone(), 4000, 4000);
+        let e = check_complete(&big).unwrap_err();
+        assert!(
+            e.contains("claims 4000x4000") && e.contains("data ends"),
+            "{e}"
+        );
+        let p = dir.path().join("big.jpg");
+        std::fs::write(&p, &big).unwrap();
+        let e = load_rgb(&p).unwrap_err();
+        assert!(e.message.contains("4000x4000"), "{e}");
+        // A grey one and a few bytes short of the end.
+        let g = jpeg(64, 64, true);
+        let e = check_complete(&claiming(g.clone(), 64, 128)).unwrap_err();
+        assert!(e.contains("64x128"), "{e}");
+        for cut in [2, 10, 40] {
+            assert!(check_complete(&g[..g.len() - cut]).is_err(), "cut {cut}");
+        }
+    }
+
+    #[test]
+    fn a_cut_png_or_tiff_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut img = RgbImage::new(64, 48);
+        for (x, y, p) in img.enumerate_pixels_mut() {
+            *p = image::Rgb([(x * 4) as u8, (y * 5) as u8, (x ^ y) as u8]);
+        }
+        let png = encode_rgb(&img, false).unwrap();
+        for cut in [png.len() / 2, png.len() - 13] {
+            let p = dir.path().join("cut.png");
+            std::fs::write(&p, &png[..cut]).unwrap();
+            let e = load_rgb(&p).unwrap_err();
+            assert_eq!(e.path, p, "{e}");
+        }
+        // A PNG whose header claims more rows than its data holds.
+        let mut tall = png.clone();
+        tall[20..24].copy_from_slice(&96u32.to_be_bytes());
+        let mut c = !0u32;
+        for &x in &tall[12..29] {
+            c ^= u32::from(x);
+            for _ in 0..8 {
+                c = if c & 1 == 1 {
+                    (c >> 1) ^ 0xEDB8_8320
+                } else {
+                    c >> 1
+                };
+            }
+        }
+        tall[29..33].copy_from_slice(&(!c).to_be_bytes());
+        assert!(decode_rgb(&tall, Path::new("tall.png")).is_err());
+        let d = encode_depth_png_mm(&ramp(40, 30)).unwrap();
+        assert!(decode_depth_png_mm(&d[..d.len() / 2], Path::new("d.png")).is_err());
+        let t = encode_depth_tiff(&ramp(40, 30)).unwrap();
+        assert!(decode_depth_tiff(&t[..t.len() / 2], Path::new("d.tiff")).is_err());
     }
 
     #[test]

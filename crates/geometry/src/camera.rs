@@ -30,15 +30,81 @@
 //! the surface along the approach (how far past the surface the finger tips close). A
 //! rectangle without a single valid depth is an error.
 //!
+//! # What may become a pose
+//! A robot must never receive a pose its camera could not have seen, so [`grasp_pose`]
+//! refuses, naming the field, every input outside what a real camera and sensor give
+//! (finite but absurd numbers included):
+//! - **intrinsics** ([`Intrinsics::check_for_image`]): `fx` and `fy` within
+//!   [`FOCAL_PER_SIDE`] (0.1 to 20) times the image's larger side (a 0.1 x side focal
+//!   length is a 157-degree field of view, 20 x side a 2.9-degree one); the principal
+//!   point `(cx, cy)` within the image widened by [`PRINCIPAL_POINT_MARGIN`] (half its
+//!   width and height) on every side;
+//! - **depth** ([`GraspDepthConfig::min_depth_m`], [`GraspDepthConfig::max_depth_m`]):
+//!   the grasp's surface depth, and its finger tips after `depth_offset_m`, within the
+//!   sensor's range, by default [`DEFAULT_DEPTH_RANGE_M`] (0.05 to 10 m); the range
+//!   itself within `[MIN_DEPTH_LIMIT_M, MAX_DEPTH_LIMIT_M]` (1 mm to 100 m);
+//! - **the rectangle**: its centre inside the image, its opening and jaw at most the
+//!   image's diagonal;
+//! - **`camera_to_robot`** ([`check_transform`]): a rigid transform (rotation orthonormal
+//!   within [`ROTATION_TOLERANCE`], determinant +1, last row `[0, 0, 0, 1]`) whose
+//!   translation is at most [`MAX_TRANSLATION_M`] (100 m) from the robot's origin.
+//!
 //! Small fixed-size 3-D algebra is done with `glam`'s `f64` types.
 
 use crate::{GeometryError, GraspRect, wrap_half_pi};
 use glam::{DMat3, DMat4, DQuat, DVec3};
 use serde::{Deserialize, Serialize};
 
+/// Focal lengths `fx` and `fy` a real camera has, as multiples of the image's larger side
+/// (`[0.1, 20]`: from a 157-degree to a 2.9-degree field of view across that side).
+pub const FOCAL_PER_SIDE: (f64, f64) = (0.1, 20.0);
+/// How far outside the image the principal point may lie, as a share of the image's
+/// width (for `cx`) and height (for `cy`) on each side.
+pub const PRINCIPAL_POINT_MARGIN: f64 = 0.5;
+/// The sensor's depth range a pose's depth must lie in unless configured otherwise,
+/// metres (a RealSense D435 reads from about 0.1 m to 10 m; 0.05 m leaves room for
+/// closer sensors).
+pub const DEFAULT_DEPTH_RANGE_M: (f64, f64) = (0.05, 10.0);
+/// The smallest minimum depth a range may be configured with, metres.
+pub const MIN_DEPTH_LIMIT_M: f64 = 0.001;
+/// The largest maximum depth a range may be configured with, metres.
+pub const MAX_DEPTH_LIMIT_M: f64 = 100.0;
+/// The largest translation of `camera_to_robot`, metres: a camera farther than this from
+/// the robot's base sees nothing the robot can reach.
+pub const MAX_TRANSLATION_M: f64 = 100.0;
+/// How far `R^T R` may be from the identity, entry by entry, and `det R` from 1.
+pub const ROTATION_TOLERANCE: f64 = 1e-4;
+
+/// An input outside the bounds of what may become a pose (module doc): the field it is
+/// in (`fx`, `cx`, `depth`, `camera_to_robot`, ...) and what is wrong with it.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: {message}")]
+pub struct OutOfBounds {
+    /// The field (a request field of the robot service).
+    pub field: &'static str,
+    /// What is wrong, with the bound.
+    pub message: String,
+}
+
+impl OutOfBounds {
+    fn new(field: &'static str, message: impl Into<String>) -> Self {
+        Self {
+            field,
+            message: message.into(),
+        }
+    }
+}
+
+impl From<OutOfBounds> for GeometryError {
+    fn from(e: OutOfBounds) -> Self {
+        GeometryError::Invalid(e.to_string())
+    }
+}
+
 /// Pinhole intrinsics, pixels (pixel-centre convention: a centred principal point of a
 /// `W x H` image is `((W - 1) / 2, (H - 1) / 2)`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Intrinsics {
     /// Focal length along x, pixels.
     pub fx: f64,
@@ -62,6 +128,52 @@ impl Intrinsics {
                 "focal lengths must be positive, got fx {} fy {}",
                 self.fx, self.fy
             )));
+        }
+        Ok(())
+    }
+
+    /// Checks the intrinsics against what a real camera of a `width x height` image has
+    /// (module doc): finite, `fx` and `fy` within [`FOCAL_PER_SIDE`] times the larger
+    /// side, the principal point within the image widened by [`PRINCIPAL_POINT_MARGIN`].
+    /// The error names the field.
+    pub fn check_for_image(&self, width: usize, height: usize) -> Result<(), OutOfBounds> {
+        if width == 0 || height == 0 {
+            return Err(OutOfBounds::new(
+                "depth",
+                format!("the image is {width}x{height}: it has no pixels"),
+            ));
+        }
+        let side = width.max(height) as f64;
+        let (lo, hi) = (FOCAL_PER_SIDE.0 * side, FOCAL_PER_SIDE.1 * side);
+        for (field, f) in [("fx", self.fx), ("fy", self.fy)] {
+            if !(f.is_finite() && (lo..=hi).contains(&f)) {
+                return Err(OutOfBounds::new(
+                    field,
+                    format!(
+                        "{field} = {f} px is not a real camera's focal length for a \
+                        {width}x{height} image: it must be within [{lo}, {hi}] px \
+                        ({} to {} times the larger side)",
+                        FOCAL_PER_SIDE.0, FOCAL_PER_SIDE.1
+                    ),
+                ));
+            }
+        }
+        for (field, c, n) in [("cx", self.cx, width), ("cy", self.cy, height)] {
+            let n = n as f64;
+            let (lo, hi) = (
+                -PRINCIPAL_POINT_MARGIN * n - 0.5,
+                (1.0 + PRINCIPAL_POINT_MARGIN) * n - 0.5,
+            );
+            if !(c.is_finite() && (lo..=hi).contains(&c)) {
+                return Err(OutOfBounds::new(
+                    field,
+                    format!(
+                        "{field} = {c} px puts the principal point too far outside the \
+                        {width}x{height} image: it must be within [{lo}, {hi}] px (the image \
+                        and a margin of {PRINCIPAL_POINT_MARGIN} times its size)"
+                    ),
+                ));
+            }
         }
         Ok(())
     }
@@ -118,6 +230,12 @@ pub struct GraspDepthConfig {
     /// How far past the surface, along the approach, the finger tips close, metres.
     /// Default 0.
     pub depth_offset_m: f64,
+    /// The sensor's nearest reading, metres: a grasp whose depth is closer is refused.
+    /// Default 0.05 ([`DEFAULT_DEPTH_RANGE_M`]).
+    pub min_depth_m: f64,
+    /// The sensor's farthest reading, metres: a grasp whose depth (or finger tips) lies
+    /// beyond is refused. Default 10 ([`DEFAULT_DEPTH_RANGE_M`]).
+    pub max_depth_m: f64,
 }
 
 impl Default for GraspDepthConfig {
@@ -126,6 +244,8 @@ impl Default for GraspDepthConfig {
             centre_fraction: 0.5,
             depth_percentile: 0.5,
             depth_offset_m: 0.0,
+            min_depth_m: DEFAULT_DEPTH_RANGE_M.0,
+            max_depth_m: DEFAULT_DEPTH_RANGE_M.1,
         }
     }
 }
@@ -148,8 +268,29 @@ impl GraspDepthConfig {
         if !self.depth_offset_m.is_finite() {
             return Err(GeometryError::NonFinite("depth_offset_m"));
         }
+        check_depth_range(self.min_depth_m, self.max_depth_m)?;
         Ok(())
     }
+}
+
+/// Checks a sensor depth range `[min, max]`, metres: `MIN_DEPTH_LIMIT_M <= min < max <=
+/// MAX_DEPTH_LIMIT_M`. The error names the field `depth_range_m`.
+pub fn check_depth_range(min: f64, max: f64) -> Result<(), OutOfBounds> {
+    if !(min.is_finite()
+        && max.is_finite()
+        && MIN_DEPTH_LIMIT_M <= min
+        && min < max
+        && max <= MAX_DEPTH_LIMIT_M)
+    {
+        return Err(OutOfBounds::new(
+            "depth_range_m",
+            format!(
+                "the sensor's depth range [{min}, {max}] m must satisfy \
+                {MIN_DEPTH_LIMIT_M} <= min < max <= {MAX_DEPTH_LIMIT_M}"
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// A rigid transform as a row-major 4x4 matrix (the last row `[0, 0, 0, 1]`).
@@ -253,6 +394,34 @@ pub fn rect_depth(
     Ok((values[k], values.len()))
 }
 
+/// A rectangle the camera could have seen in a `width x height` image: its centre inside
+/// the image (pixel centres `0..=width - 1`, half a pixel of margin), its opening and jaw
+/// at most the image's diagonal.
+fn check_rect_in_image(rect: &GraspRect, width: usize, height: usize) -> Result<(), OutOfBounds> {
+    let (w, h) = (width as f64, height as f64);
+    if !((-0.5..=w - 0.5).contains(&rect.cx) && (-0.5..=h - 0.5).contains(&rect.cy)) {
+        return Err(OutOfBounds::new(
+            "grasps",
+            format!(
+                "the grasp's centre ({}, {}) lies outside the {width}x{height} image",
+                rect.cx, rect.cy
+            ),
+        ));
+    }
+    let diagonal = w.hypot(h);
+    if rect.width > diagonal || rect.height > diagonal {
+        return Err(OutOfBounds::new(
+            "grasps",
+            format!(
+                "the grasp is {} x {} px, larger than the {width}x{height} image's diagonal \
+                ({diagonal:.1} px)",
+                rect.width, rect.height
+            ),
+        ));
+    }
+    Ok(())
+}
+
 fn frame_pose(position: DVec3, closing: DVec3, approach: DVec3) -> FramePose {
     let y = approach.cross(closing);
     let q = DQuat::from_mat3(&DMat3::from_cols(closing, y, approach)).normalize();
@@ -265,22 +434,73 @@ fn frame_pose(position: DVec3, closing: DVec3, approach: DVec3) -> FramePose {
     }
 }
 
-/// Checks that `t` is a rigid transform (orthonormal rotation, last row `[0, 0, 0, 1]`).
+/// Checks that `t` is a rigid transform (orthonormal rotation, last row `[0, 0, 0, 1]`)
+/// with a translation of at most [`MAX_TRANSLATION_M`]: [`check_transform`], as a
+/// [`GeometryError`].
 pub fn validate_transform(t: &Transform4) -> Result<(), GeometryError> {
+    Ok(check_transform(t)?)
+}
+
+/// Checks that `t` is a rigid transform a camera beside a robot has: every entry finite,
+/// the last row `[0, 0, 0, 1]`, the rotation part orthonormal within
+/// [`ROTATION_TOLERANCE`] with determinant +1 (no reflection, no scale), the translation
+/// at most [`MAX_TRANSLATION_M`] long. The error names the field `camera_to_robot`.
+pub fn check_transform(t: &Transform4) -> Result<(), OutOfBounds> {
+    const F: &str = "camera_to_robot";
     if t.iter().flatten().any(|v| !v.is_finite()) {
-        return Err(GeometryError::NonFinite("camera_to_robot transform"));
+        return Err(OutOfBounds::new(
+            F,
+            "the transform holds a non-finite number",
+        ));
     }
     let last = t[3];
     if (last[0].abs() + last[1].abs() + last[2].abs() + (last[3] - 1.0).abs()) > 1e-6 {
-        return Err(GeometryError::Invalid(format!(
-            "the transform's last row must be [0, 0, 0, 1], got {last:?}"
-        )));
+        return Err(OutOfBounds::new(
+            F,
+            format!("the transform's last row must be [0, 0, 0, 1], got {last:?}"),
+        ));
+    }
+    // Entries of a rotation are within [-1, 1]; larger ones are refused before they are
+    // multiplied (1e200 squared is infinite, and infinity minus infinity is NaN).
+    if t[..3]
+        .iter()
+        .any(|row| row[..3].iter().any(|v| v.abs() > 1.0 + ROTATION_TOLERANCE))
+    {
+        return Err(OutOfBounds::new(
+            F,
+            "the transform's rotation part is not a rotation (an entry beyond [-1, 1])",
+        ));
     }
     let r = rotation(t);
     let err = (r.transpose() * r - DMat3::IDENTITY).to_cols_array();
-    if err.iter().any(|e| e.abs() > 1e-4) || (r.determinant() - 1.0).abs() > 1e-4 {
-        return Err(GeometryError::Invalid(
-            "the transform's rotation part is not a rotation (orthonormal, determinant 1)".into(),
+    if err.iter().any(|e| e.abs() > ROTATION_TOLERANCE) {
+        return Err(OutOfBounds::new(
+            F,
+            format!(
+                "the transform's rotation part is not a rotation (orthonormal within \
+                {ROTATION_TOLERANCE}, determinant 1)"
+            ),
+        ));
+    }
+    if (r.determinant() - 1.0).abs() > ROTATION_TOLERANCE {
+        return Err(OutOfBounds::new(
+            F,
+            format!(
+                "the transform's rotation part has determinant {:.6}, not 1: it is a \
+                reflection, not a rotation",
+                r.determinant()
+            ),
+        ));
+    }
+    let tr = DVec3::new(t[0][3], t[1][3], t[2][3]);
+    if tr.length() > MAX_TRANSLATION_M {
+        return Err(OutOfBounds::new(
+            F,
+            format!(
+                "the camera is {:.3e} m from the robot's origin; at most {MAX_TRANSLATION_M} m \
+                is accepted (is the translation in metres?)",
+                tr.length()
+            ),
         ));
     }
     Ok(())
@@ -306,7 +526,9 @@ fn matrix(t: &Transform4) -> DMat4 {
 /// The closing axis is the rectangle's opening edge back-projected at the grasp depth
 /// (so a tilted camera is handled), made orthogonal to the approach, the camera's optical
 /// axis. Errors on bad intrinsics or transform, a degenerate rectangle, or no valid depth
-/// under it.
+/// under it; and on any input outside the bounds of the module doc ("What may become a
+/// pose": intrinsics for the depth image's size, the sensor's depth range, the rectangle
+/// inside the image, a bounded rigid transform), the message naming the field.
 pub fn grasp_pose(
     rect: &GraspRect,
     depth: &DepthView<'_>,
@@ -315,15 +537,40 @@ pub fn grasp_pose(
     camera_to_robot: Option<&Transform4>,
 ) -> Result<GraspPose, GeometryError> {
     k.validate()?;
+    k.check_for_image(depth.width, depth.height)?;
     if let Some(t) = camera_to_robot {
         validate_transform(t)?;
     }
+    cfg.validate()?;
+    rect.validate()?;
+    check_rect_in_image(rect, depth.width, depth.height)?;
     let (surface, pixels) = rect_depth(rect, depth, cfg)?;
+    if !(cfg.min_depth_m..=cfg.max_depth_m).contains(&surface) {
+        return Err(OutOfBounds::new(
+            "depth",
+            format!(
+                "the depth under the grasp at ({:.1}, {:.1}) is {surface} m, outside the \
+                sensor's range [{}, {}] m (depth_range_m)",
+                rect.cx, rect.cy, cfg.min_depth_m, cfg.max_depth_m
+            ),
+        )
+        .into());
+    }
     let tips = surface + cfg.depth_offset_m;
     if tips <= 0.0 {
         return Err(GeometryError::Invalid(format!(
             "grasp depth {tips} m is not in front of the camera"
         )));
+    }
+    if tips > cfg.max_depth_m {
+        return Err(OutOfBounds::new(
+            "depth_offset_m",
+            format!(
+                "the finger tips would close at {tips} m, beyond the sensor's range of {} m",
+                cfg.max_depth_m
+            ),
+        )
+        .into());
     }
     let rect = GraspRect {
         angle: wrap_half_pi(rect.angle),
@@ -517,7 +764,177 @@ mod tests {
         assert!((x - DVec3::from_array(r.closing_axis)).length() < 1e-9);
     }
 
+    /// The field an out-of-bounds pose names.
+    fn field_of(e: &GeometryError) -> String {
+        e.to_string()
+            .split(':')
+            .next()
+            .unwrap_or_default()
+            .to_string()
+    }
+
+    #[test]
+    fn absurd_but_finite_intrinsics_are_refused_naming_the_field() {
+        let data = flat(0.6);
+        let rect = GraspRect::new(319.5, 239.5, 61.5, 20.0, 0.0);
+        let cfg = GraspDepthConfig::default();
+        let cases = [
+            (Intrinsics { cx: 1e308, ..K }, "cx"),
+            (Intrinsics { cy: -1e308, ..K }, "cy"),
+            (Intrinsics { cx: 2000.0, ..K }, "cx"),
+            (Intrinsics { fx: 1e308, ..K }, "fx"),
+            (Intrinsics { fy: 1e-3, ..K }, "fy"),
+            (Intrinsics { fx: 20_000.0, ..K }, "fx"),
+        ];
+        for (k, field) in cases {
+            let e = grasp_pose(&rect, &view(&data), &k, &cfg, None).unwrap_err();
+            assert_eq!(field_of(&e), field, "{k:?}: {e}");
+            assert!(!e.to_string().contains("no direction"), "{e}");
+        }
+        // A real camera's numbers pass, principal point off-centre included.
+        let k = Intrinsics {
+            fx: 380.0,
+            fy: 380.0,
+            cx: 300.0,
+            cy: 250.0,
+        };
+        assert!(k.check_for_image(640, 480).is_ok());
+        assert!(K.check_for_image(640, 480).is_ok());
+        assert_eq!(K.check_for_image(0, 480).unwrap_err().field, "depth");
+    }
+
+    #[test]
+    fn depth_outside_the_sensor_range_is_refused_naming_the_field() {
+        let rect = GraspRect::new(319.5, 239.5, 61.5, 20.0, 0.0);
+        let cfg = GraspDepthConfig::default();
+        for d in [1e30f32, 10.5, 0.01] {
+            let data = flat(d);
+            let e = grasp_pose(&rect, &view(&data), &K, &cfg, None).unwrap_err();
+            assert_eq!(field_of(&e), "depth", "{d}: {e}");
+            assert!(e.to_string().contains("range"), "{e}");
+        }
+        // A farther sensor's range is configured.
+        let far = GraspDepthConfig {
+            max_depth_m: 20.0,
+            ..cfg
+        };
+        let data = flat(15.0);
+        let g = grasp_pose(&rect, &view(&data), &K, &far, None).unwrap();
+        assert!((g.camera.position[2] - 15.0).abs() < 1e-6);
+        // The tips past the range are refused too.
+        let deep = GraspDepthConfig {
+            depth_offset_m: 0.5,
+            ..cfg
+        };
+        let data = flat(9.8);
+        let e = grasp_pose(&rect, &view(&data), &K, &deep, None).unwrap_err();
+        assert_eq!(field_of(&e), "depth_offset_m", "{e}");
+        // The range itself is bounded.
+        for (lo, hi) in [(0.0, 10.0), (1.0, 0.5), (0.05, 1e30), (f64::NAN, 1.0)] {
+            let bad = GraspDepthConfig {
+                min_depth_m: lo,
+                max_depth_m: hi,
+                ..cfg
+            };
+            let e = bad.validate().unwrap_err();
+            assert!(e.to_string().starts_with("depth_range_m"), "{e}");
+        }
+    }
+
+    #[test]
+    fn camera_to_robot_must_be_a_bounded_rigid_transform() {
+        let id = |tx: f64| -> Transform4 {
+            [
+                [1.0, 0.0, 0.0, tx],
+                [0.0, 1.0, 0.0, 0.0],
+                [0.0, 0.0, 1.0, 0.0],
+                [0.0, 0.0, 0.0, 1.0],
+            ]
+        };
+        assert!(check_transform(&id(99.0)).is_ok());
+        let e = check_transform(&id(1.7e308)).unwrap_err();
+        assert_eq!(e.field, "camera_to_robot");
+        assert!(e.message.contains("at most 100 m"), "{e}");
+        let e = check_transform(&id(150.0)).unwrap_err();
+        assert!(e.message.contains("at most 100 m"), "{e}");
+        // A reflection is orthonormal but not a rotation.
+        let mut m = id(0.0);
+        m[2][2] = -1.0;
+        let e = check_transform(&m).unwrap_err();
+        assert!(e.message.contains("determinant"), "{e}");
+        // Huge entries are refused before they overflow.
+        let mut m = id(0.0);
+        m[0][1] = 1e200;
+        let e = check_transform(&m).unwrap_err();
+        assert!(e.message.contains("not a rotation"), "{e}");
+        // Through grasp_pose, the field is named.
+        let data = flat(0.6);
+        let rect = GraspRect::new(319.5, 239.5, 61.5, 20.0, 0.0);
+        let cfg = GraspDepthConfig::default();
+        let e = grasp_pose(&rect, &view(&data), &K, &cfg, Some(&id(1.7e308))).unwrap_err();
+        assert_eq!(field_of(&e), "camera_to_robot", "{e}");
+    }
+
+    #[test]
+    fn a_rectangle_the_camera_could_not_see_is_refused() {
+        let data = flat(0.6);
+        let cfg = GraspDepthConfig::default();
+        for rect in [
+            GraspRect::new(-10.0, 240.0, 30.0, 10.0, 0.0),
+            GraspRect::new(320.0, 480.0, 30.0, 10.0, 0.0),
+            GraspRect::new(320.0, 240.0, 2000.0, 10.0, 0.0),
+        ] {
+            let e = grasp_pose(&rect, &view(&data), &K, &cfg, None).unwrap_err();
+            assert_eq!(field_of(&e), "grasps", "{rect:?}: {e}");
+        }
+    }
+
     proptest! {
+        /// Whatever finite numbers come in, a pose that comes out is one the camera could
+        /// have seen: in the sensor's range, projecting back into the image, within reach
+        /// of the robot's frame; everything else is an error naming a field.
+        #[test]
+        fn any_finite_input_gives_a_seeable_pose_or_a_named_error(
+            fx in prop_oneof![1e-3f64..1e5, Just(1e308), Just(615.0)],
+            fy in prop_oneof![1e-3f64..1e5, Just(615.0)],
+            cx in prop_oneof![-1e308f64..1e308, -1e4f64..1e4, Just(319.5)],
+            cy in prop_oneof![-1e4f64..1e4, Just(239.5)],
+            d in prop_oneof![0.001f32..100.0, Just(1e30f32), Just(0.6f32)],
+            tx in prop_oneof![-1e308f64..1e308, -200.0f64..200.0],
+            u in -100.0f64..800.0, v in -100.0f64..600.0, w in 1.0f64..1000.0,
+        ) {
+            let k = Intrinsics { fx, fy, cx, cy };
+            let data = flat(d);
+            let rect = GraspRect::new(u, v, w, 10.0, 0.2);
+            let t: Transform4 = [
+                [1.0, 0.0, 0.0, tx],
+                [0.0, -1.0, 0.0, 0.0],
+                [0.0, 0.0, -1.0, 1.0],
+                [0.0, 0.0, 0.0, 1.0],
+            ];
+            let cfg = GraspDepthConfig::default();
+            match grasp_pose(&rect, &view(&data), &k, &cfg, Some(&t)) {
+                Ok(g) => {
+                    let p = g.camera.position;
+                    prop_assert!((cfg.min_depth_m..=cfg.max_depth_m).contains(&p[2]));
+                    let (pu, pv) = k.project(p);
+                    prop_assert!((-0.5..=639.5).contains(&pu) && (-0.5..=479.5).contains(&pv));
+                    let r = g.robot.unwrap().position;
+                    let n = DVec3::from_array(r).length();
+                    prop_assert!(n.is_finite() && n < 1e4, "{r:?}");
+                    prop_assert!(g.opening_m.is_finite() && g.opening_m < 1e3);
+                }
+                Err(e) => {
+                    let field = field_of(&e);
+                    prop_assert!(
+                        ["fx", "fy", "cx", "cy", "depth", "camera_to_robot", "grasps"]
+                            .contains(&field.as_str()),
+                        "{e}"
+                    );
+                }
+            }
+        }
+
         /// A pose round-trips through projection: the position projects back to the
         /// rectangle's centre, and the closing axis's ends to its opening edge's ends.
         #[test]

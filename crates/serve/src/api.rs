@@ -263,7 +263,8 @@ impl RawFields {
             return Err(ApiError::field(
                 name,
                 format!(
-                    "unknown field {name:?}; known fields: {}",
+                    "unknown field {}; known fields: {}",
+                    crate::error::quote(name),
                     FIELDS.join(", ")
                 ),
             ));

@@ -46,6 +46,25 @@ pub struct ErrorDetail {
     pub message: String,
 }
 
+/// At most this many characters of a client's input are quoted in an error message.
+pub(crate) const MAX_QUOTE_CHARS: usize = 200;
+/// An error message is cut to this many characters.
+pub(crate) const MAX_MESSAGE_CHARS: usize = 2000;
+
+/// The byte index where `s` passes `max` characters, if it does.
+fn cut_at(s: &str, max: usize) -> Option<usize> {
+    s.char_indices().nth(max).map(|(i, _)| i)
+}
+
+/// `s` quoted as `{s:?}` prints it, cut to its first [`MAX_QUOTE_CHARS`] characters and
+/// `…` when longer: how an error message names what the client sent.
+pub(crate) fn quote(s: &str) -> String {
+    match cut_at(s, MAX_QUOTE_CHARS) {
+        Some(cut) => format!("{:?}…", &s[..cut]),
+        None => format!("{s:?}"),
+    }
+}
+
 /// An error answer.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ApiError {
@@ -65,12 +84,23 @@ impl ApiError {
         Self::new(StatusCode::BAD_REQUEST, Some(field), message)
     }
 
-    /// An error with any status.
+    /// An error with any status. A field name longer than 200 characters (a client's
+    /// unknown field) is cut to that prefix and `…`, and a message to 2000 characters, so
+    /// that no answer echoes a client's input at length (a message quotes input with
+    /// `error::quote`, at most 200 characters of it).
     pub fn new(status: StatusCode, field: Option<&str>, message: impl Into<String>) -> Self {
+        let mut message = message.into();
+        if let Some(cut) = cut_at(&message, MAX_MESSAGE_CHARS) {
+            message.truncate(cut);
+            message.push('…');
+        }
         Self {
             status,
-            field: field.map(str::to_string),
-            message: message.into(),
+            field: field.map(|f| match cut_at(f, MAX_QUOTE_CHARS) {
+                Some(cut) => format!("{}…", &f[..cut]),
+                None => f.to_string(),
+            }),
+            message,
             retry_after: None,
         }
     }
@@ -104,5 +134,24 @@ impl IntoResponse for ApiError {
                 .insert(header::RETRY_AFTER, HeaderValue::from(s));
         }
         r
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quoted_input_and_messages_are_bounded() {
+        assert_eq!(quote("cup"), "\"cup\"");
+        let long = "é".repeat(10_000);
+        let q = quote(&long);
+        assert_eq!(q.chars().count(), MAX_QUOTE_CHARS + 3);
+        assert!(q.ends_with("\"…"));
+        let e = ApiError::new(StatusCode::BAD_REQUEST, Some(&long), long.clone());
+        assert_eq!(e.field.unwrap().chars().count(), MAX_QUOTE_CHARS + 1);
+        assert_eq!(e.message.chars().count(), MAX_MESSAGE_CHARS + 1);
+        let short = ApiError::field("fx", "must be a finite number");
+        assert_eq!(short.message, "must be a finite number");
     }
 }

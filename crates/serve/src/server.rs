@@ -1,5 +1,9 @@
 //! The HTTP server: configuration and limits, the routes, the detection handler, start and
-//! graceful shutdown.
+//! graceful shutdown. Under the routes, [`conn`] reads and checks each connection's request
+//! heads and [`body`] reads the bodies (deadlines, sizes, budgets; README "Reliability").
+
+mod body;
+mod conn;
 
 use crate::api::{
     DetectResponse, DetectedObject, MAX_POSE_GRASPS, ModelInfo, Parsed, PoseAnswer, PoseResponse,
@@ -17,7 +21,7 @@ use axum::response::{Html, IntoResponse, Response};
 use axum::routing::{get, post};
 use mtgrasp_data::DepthImage;
 use mtgrasp_geometry::BBox;
-use mtgrasp_geometry::camera::{DepthView, GraspDepthConfig, grasp_pose};
+use mtgrasp_geometry::camera::{DepthView, grasp_pose};
 use mtgrasp_model::{InputTransform, ModelConfig, prepare_chw};
 use mtgrasp_scene::{ConfidentView, PostprocessConfig, Scene, Target, plan_pick};
 use serde_json::json;
@@ -45,6 +49,23 @@ pub struct Limits {
     /// Longest a detection request may take once its body is read (504 beyond it).
     /// Default 30 s.
     pub timeout: Duration,
+    /// Longest wait for a request head (request line and header fields) once the
+    /// connection is open or the previous answer was sent: 408 beyond it (an idle
+    /// connection between requests is closed). Default 10 s.
+    pub header_timeout: Duration,
+    /// Longest a request body may take to arrive, counted from its head: 408 beyond it,
+    /// and the connection closes. Default 30 s.
+    pub body_timeout: Duration,
+    /// Connections open at once; one more is answered 503 with `Retry-After` and closed.
+    /// Default 256.
+    pub max_connections: usize,
+    /// Request bodies buffered at once across all connections, bytes (a declared length is
+    /// reserved whole before the body is read): a body that does not fit is answered 503
+    /// with `Retry-After`. At least `max_body_bytes`. Default 256 MiB.
+    pub max_buffered_bytes: u64,
+    /// On shutdown, how long connections still receiving a request or waiting for its
+    /// answer are given before they are dropped. Default 10 s.
+    pub shutdown_grace: Duration,
 }
 
 impl Default for Limits {
@@ -55,6 +76,11 @@ impl Default for Limits {
             max_pixels: 16 << 20,
             max_queue: 8,
             timeout: Duration::from_secs(30),
+            header_timeout: Duration::from_secs(10),
+            body_timeout: Duration::from_secs(30),
+            max_connections: 256,
+            max_buffered_bytes: 256 << 20,
+            shutdown_grace: Duration::from_secs(10),
         }
     }
 }
@@ -112,8 +138,28 @@ impl ServeConfig {
         if l.max_image_side == 0 || l.max_pixels == 0 {
             return Err(ServeError::Config("image limits must be positive".into()));
         }
-        if l.timeout.is_zero() {
-            return Err(ServeError::Config("--timeout must be positive".into()));
+        let hour = Duration::from_secs(3600);
+        for (flag, d) in [
+            ("--timeout", l.timeout),
+            ("--header-timeout", l.header_timeout),
+            ("--body-timeout", l.body_timeout),
+            ("--shutdown-grace", l.shutdown_grace),
+        ] {
+            if d.is_zero() || d > hour {
+                return Err(ServeError::Config(format!(
+                    "{flag} must be positive and at most 3600 s"
+                )));
+            }
+        }
+        if l.max_connections == 0 || l.max_connections > 65_536 {
+            return Err(ServeError::Config(
+                "--max-connections must be in 1..=65536".into(),
+            ));
+        }
+        if l.max_buffered_bytes < l.max_body_bytes as u64 || l.max_buffered_bytes > 1 << 40 {
+            return Err(ServeError::Config(
+                "--max-buffered-bytes must be at least --max-body and at most 1 TiB".into(),
+            ));
         }
         self.postprocess
             .validate()
@@ -126,8 +172,9 @@ struct AppState {
     config: ModelConfig,
     info: ModelInfo,
     limits: Limits,
-    metrics: Metrics,
+    metrics: Arc<Metrics>,
     admitted: AtomicU64,
+    budget: body::Budget,
 }
 
 /// A running server: its address, and how to stop it.
@@ -148,8 +195,9 @@ impl RunningServer {
         format!("http://{}", self.addr)
     }
 
-    /// Stops accepting connections, finishes the requests in flight, stops the network
-    /// worker and returns.
+    /// Stops accepting connections, finishes the requests in flight (those still running
+    /// after [`Limits::shutdown_grace`], such as a client still sending its body, are
+    /// dropped), stops the network worker and returns.
     pub fn shutdown(mut self) -> Result<(), ServeError> {
         if let Some(s) = self.stop.take() {
             let _ = s.send(());
@@ -223,6 +271,11 @@ pub fn start(cfg: ServeConfig) -> Result<RunningServer, ServeError> {
             "max_pixels": cfg.limits.max_pixels,
             "max_queue": cfg.limits.max_queue,
             "timeout_s": cfg.limits.timeout.as_secs_f64(),
+            "header_timeout_s": cfg.limits.header_timeout.as_secs_f64(),
+            "body_timeout_s": cfg.limits.body_timeout.as_secs_f64(),
+            "max_connections": cfg.limits.max_connections,
+            "max_buffered_bytes": cfg.limits.max_buffered_bytes,
+            "shutdown_grace_s": cfg.limits.shutdown_grace.as_secs_f64(),
         }),
         version: env!("CARGO_PKG_VERSION").to_string(),
     };
@@ -231,8 +284,9 @@ pub fn start(cfg: ServeConfig) -> Result<RunningServer, ServeError> {
         config: w.config,
         info,
         limits: cfg.limits.clone(),
-        metrics: Metrics::default(),
+        metrics: Arc::new(Metrics::default()),
         admitted: AtomicU64::new(0),
+        budget: body::Budget::new(cfg.limits.max_buffered_bytes),
     });
     let worker_thread = w.thread;
     let (stop_tx, stop_rx) = oneshot::channel::<()>();
@@ -248,11 +302,17 @@ pub fn start(cfg: ServeConfig) -> Result<RunningServer, ServeError> {
             let res = rt.block_on(async move {
                 let listener = tokio::net::TcpListener::from_std(listener)
                     .map_err(|e| ServeError::Io(e.to_string()))?;
+                let (limits, metrics) = (state.limits.clone(), state.metrics.clone());
                 let app = router(state);
-                axum::serve(listener, app)
-                    .with_graceful_shutdown(stop_signal(stop_rx, signals))
-                    .await
-                    .map_err(|e| ServeError::Io(e.to_string()))
+                conn::serve(
+                    listener,
+                    app,
+                    limits,
+                    metrics,
+                    stop_signal(stop_rx, signals),
+                )
+                .await;
+                Ok(())
             });
             // Every handle on the queue is gone with the runtime: the worker ends.
             rt.shutdown_timeout(Duration::from_secs(5));
@@ -312,6 +372,7 @@ fn router(state: Arc<AppState>) -> Router {
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(state.limits.max_body_bytes))
+        .layer(mw::from_fn_with_state(state.clone(), body::buffer))
         .layer(mw::from_fn_with_state(state.clone(), track))
         .with_state(state)
 }
@@ -547,10 +608,8 @@ fn poses_for(body: &[u8], limits: &Limits) -> Result<PoseResponse, ApiError> {
         height: d.height as usize,
         data: &d.data,
     };
-    let cfg = GraspDepthConfig {
-        depth_offset_m: p.depth_offset_m,
-        ..GraspDepthConfig::default()
-    };
+    p.check_intrinsics_for(d.width, d.height)?;
+    let cfg = p.depth_config();
     let notes = Vec::new();
     let poses = rects
         .iter()
@@ -648,8 +707,12 @@ struct DecodedFrame {
 
 fn decode_frame(p: &Parsed, limits: &Limits) -> Result<DecodedFrame, ApiError> {
     let (rgb, note) = decode::colour(&p.image, limits.max_image_side, limits.max_pixels)?;
+    // decoded to its end: a cut JPEG, or one whose header claims more than its data holds,
+    // is refused (the decoder would fill the rest with grey)
+    mtgrasp_data::image_io::check_complete(&p.image).map_err(|e| ApiError::field("image", e))?;
     let mut notes: Vec<String> = note.into_iter().collect();
     let (width, height) = rgb.dimensions();
+    p.check_intrinsics_for(width, height)?;
     let depth = match &p.depth {
         None => None,
         Some(b) => {
@@ -727,7 +790,8 @@ async fn run_detect(
             return Err(ApiError::field(
                 "target",
                 format!(
-                    "unknown class {c:?}; the network knows: {}",
+                    "unknown class {}; the network knows: {}",
+                    crate::error::quote(&c),
                     st.config.classes.join(", ")
                 ),
             ));
@@ -819,10 +883,7 @@ fn answer(
             )
         }
     };
-    let depth_cfg = GraspDepthConfig {
-        depth_offset_m: p.depth_offset_m,
-        ..GraspDepthConfig::default()
-    };
+    let depth_cfg = p.depth_config();
     let posing = match (depth, &p.intrinsics) {
         (Some(d), Some(k)) => Some((d, k)),
         (Some(_), None) => {

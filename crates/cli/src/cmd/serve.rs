@@ -45,17 +45,44 @@ pub struct ServeArgs {
     /// Per-request timeout in seconds (504 beyond it).
     #[arg(value_parser = crate::cmd::number_f64, long, default_value_t = Limits::default().timeout.as_secs_f64())]
     pub timeout: f64,
+    /// Seconds a client has to send a request head (request line and headers) after
+    /// connecting or after the previous answer: 408 beyond it (an idle connection between
+    /// requests is closed).
+    #[arg(value_parser = crate::cmd::number_f64, long, default_value_t = Limits::default().header_timeout.as_secs_f64())]
+    pub header_timeout: f64,
+    /// Seconds a client has to send a request body, from its head: 408 beyond it.
+    #[arg(value_parser = crate::cmd::number_f64, long, default_value_t = Limits::default().body_timeout.as_secs_f64())]
+    pub body_timeout: f64,
+    /// Connections open at once; one more is answered 503 with Retry-After.
+    #[arg(long, default_value_t = Limits::default().max_connections)]
+    pub max_connections: usize,
+    /// Bytes of request bodies buffered at once across all connections (at least
+    /// --max-body); a body that does not fit is answered 503 with Retry-After.
+    #[arg(long, default_value_t = Limits::default().max_buffered_bytes)]
+    pub max_buffered_bytes: u64,
+    /// Seconds given on SIGTERM to requests still arriving or being answered before
+    /// their connections are dropped.
+    #[arg(value_parser = crate::cmd::number_f64, long, default_value_t = Limits::default().shutdown_grace.as_secs_f64())]
+    pub shutdown_grace: f64,
     /// Post-processing thresholds (the answer / pictures show what scores above
     /// min_score among what they keep).
     #[command(flatten)]
     pub thresholds: super::ScoreThresholds,
 }
 
-/// Runs `mtgrasp serve` until SIGTERM or Ctrl-C (requests in flight are finished).
+/// Runs `mtgrasp serve` until SIGTERM or Ctrl-C (requests in flight are finished within
+/// --shutdown-grace, then dropped).
 pub fn run(a: ServeArgs) -> anyhow::Result<ExitCode> {
-    if !(a.timeout.is_finite() && a.timeout > 0.0) {
-        anyhow::bail!("--timeout must be a positive number of seconds");
-    }
+    let seconds = |flag: &str, s: f64| -> anyhow::Result<Duration> {
+        if !(s.is_finite() && s > 0.0 && s <= 3600.0) {
+            anyhow::bail!("{flag} must be a positive number of seconds, at most 3600");
+        }
+        Ok(Duration::from_secs_f64(s))
+    };
+    let timeout = seconds("--timeout", a.timeout)?;
+    let header_timeout = seconds("--header-timeout", a.header_timeout)?;
+    let body_timeout = seconds("--body-timeout", a.body_timeout)?;
+    let shutdown_grace = seconds("--shutdown-grace", a.shutdown_grace)?;
     let weights =
         crate::cmd::weights_or_builtin(a.weights, mtgrasp_infer::BuiltinModel::VmrdSim, None)?;
     let postprocess = a.thresholds.postprocess();
@@ -70,7 +97,12 @@ pub fn run(a: ServeArgs) -> anyhow::Result<ExitCode> {
             max_image_side: a.max_image_side,
             max_pixels: a.max_pixels,
             max_queue: a.max_queue,
-            timeout: Duration::from_secs_f64(a.timeout),
+            timeout,
+            header_timeout,
+            body_timeout,
+            max_connections: a.max_connections,
+            max_buffered_bytes: a.max_buffered_bytes,
+            shutdown_grace,
         },
         handle_signals: true,
         ..ServeConfig::new(weights)

@@ -166,3 +166,150 @@ pub fn png_claiming(w: u32, h: u32) -> Vec<u8> {
     png[29..33].copy_from_slice(&(!c).to_be_bytes());
     png
 }
+
+/// One answer read off a raw socket.
+#[derive(Debug)]
+pub struct RawAnswer {
+    /// Status code.
+    pub status: u16,
+    /// Headers, names lower-cased.
+    pub headers: Vec<(String, String)>,
+    /// The body.
+    pub body: Vec<u8>,
+}
+
+impl RawAnswer {
+    /// The first header named `name` (lower-case).
+    pub fn header(&self, name: &str) -> Option<&str> {
+        self.headers
+            .iter()
+            .find(|(k, _)| k == name)
+            .map(|(_, v)| v.as_str())
+    }
+
+    /// Asserts that this is the service's JSON error body with `status` and returns it.
+    pub fn json_error(&self, status: u16) -> Value {
+        assert_eq!(
+            self.status,
+            status,
+            "{}",
+            String::from_utf8_lossy(&self.body)
+        );
+        assert!(
+            self.header("content-type")
+                .is_some_and(|c| c.starts_with("application/json")),
+            "{:?}",
+            self.headers
+        );
+        let v: Value = serde_json::from_slice(&self.body)
+            .unwrap_or_else(|e| panic!("{e}: {:?}", String::from_utf8_lossy(&self.body)));
+        assert_eq!(v["error"]["status"], status, "{v}");
+        assert!(
+            v["error"]["message"]
+                .as_str()
+                .is_some_and(|m| !m.is_empty()),
+            "{v}"
+        );
+        assert!(v["error"]["field"].is_null() || v["error"]["field"].is_string());
+        v
+    }
+}
+
+/// Reads one HTTP/1.1 answer (a body framed by `Content-Length`, else by the close).
+pub fn read_answer(r: &mut impl std::io::BufRead) -> std::io::Result<RawAnswer> {
+    let mut line = String::new();
+    loop {
+        line.clear();
+        if r.read_line(&mut line)? == 0 {
+            return Err(std::io::ErrorKind::UnexpectedEof.into());
+        }
+        // Interim answers (100 Continue) are skipped with their blank line.
+        let status: u16 = line
+            .split(' ')
+            .nth(1)
+            .and_then(|s| s.parse().ok())
+            .ok_or_else(|| std::io::Error::other(format!("status line {line:?}")))?;
+        let mut headers = Vec::new();
+        loop {
+            let mut h = String::new();
+            r.read_line(&mut h)?;
+            let h = h.trim_end();
+            if h.is_empty() {
+                break;
+            }
+            let (k, v) = h.split_once(':').unwrap_or((h, ""));
+            headers.push((k.trim().to_ascii_lowercase(), v.trim().to_string()));
+        }
+        if (100..200).contains(&status) {
+            continue;
+        }
+        let len = headers
+            .iter()
+            .find(|(k, _)| k == "content-length")
+            .and_then(|(_, v)| v.parse::<usize>().ok());
+        let mut body = Vec::new();
+        match len {
+            Some(n) => {
+                body.resize(n, 0);
+                r.read_exact(&mut body)?;
+            }
+            None => {
+                r.read_to_end(&mut body)?;
+            }
+        }
+        return Ok(RawAnswer {
+            status,
+            headers,
+            body,
+        });
+    }
+}
+
+/// A loopback connection to `addr` with a read timeout.
+pub fn connect(addr: std::net::SocketAddr, read_timeout: Duration) -> std::net::TcpStream {
+    let s = std::net::TcpStream::connect(addr).unwrap();
+    s.set_read_timeout(Some(read_timeout)).unwrap();
+    s.set_nodelay(true).unwrap();
+    s
+}
+
+/// Sends `request` on a new connection and reads one answer (5 s at most).
+pub fn exchange(addr: std::net::SocketAddr, request: &[u8]) -> RawAnswer {
+    use std::io::Write;
+    let mut s = connect(addr, Duration::from_secs(5));
+    // The server may answer and close before it has read everything.
+    let _ = s.write_all(request);
+    let mut r = std::io::BufReader::new(s);
+    read_answer(&mut r).unwrap_or_else(|e| {
+        panic!(
+            "no answer to {:?}: {e}",
+            String::from_utf8_lossy(&request[..request.len().min(120)])
+        )
+    })
+}
+
+/// Whether the peer closed `s` (a read gives end of stream or a reset) within `within`.
+pub fn closed_within(s: &mut std::net::TcpStream, within: Duration) -> bool {
+    use std::io::Read;
+    s.set_read_timeout(Some(within)).unwrap();
+    let mut b = [0u8; 4096];
+    let t = std::time::Instant::now();
+    loop {
+        match s.read(&mut b) {
+            Ok(0) => return true,
+            Ok(_) => {}
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                return false;
+            }
+            Err(_) => return true,
+        }
+        if t.elapsed() > within {
+            return false;
+        }
+    }
+}
