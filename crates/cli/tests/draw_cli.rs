@@ -59,12 +59,18 @@ fn draws_every_record_and_reports_the_missing_image() {
     assert_eq!(pixel(&cornell, 85, 100), RED);
     assert_eq!(pixel(&cornell, 100, 140), BLUE);
     assert!(!out.join("00003.png").exists());
-    // No temporary files left behind.
-    let names: Vec<String> = std::fs::read_dir(&out)
+    // No temporary files left behind; the folder's list of what draw wrote there
+    // (mtgrasp_data::outputs) names the pictures.
+    let mut names: Vec<String> = std::fs::read_dir(&out)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
-    assert_eq!(names.len(), 2, "{names:?}");
+    names.sort();
+    assert_eq!(
+        names,
+        [".mtgrasp-outputs", "00001.png", "pcd0100.png"],
+        "{names:?}"
+    );
 }
 
 #[test]

@@ -59,7 +59,7 @@ fn export_writes_an_onnx_model_and_refuses_bad_outputs() {
         .arg(&w)
         .assert()
         .failure()
-        .stderr(predicate::str::contains("the weights file itself"));
+        .stderr(predicate::str::contains("would replace the input"));
     mtgrasp()
         .args(["export", "--opset", "9", "--weights"])
         .arg(&w)

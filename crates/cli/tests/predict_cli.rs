@@ -167,7 +167,7 @@ fn bad_images_in_a_folder_are_reported_and_outputs_never_overwrite_inputs() {
     let out = root.path().join("out");
     std::fs::create_dir_all(&out).unwrap();
     std::fs::write(out.join("predictions.jsonl"), "{\"image\": \"old\"}\n").unwrap();
-    let run = |out: &Path| {
+    let run_with = |out: &Path, extra: &[&str]| {
         mtgrasp()
             .args(["predict", "--weights"])
             .arg(&w)
@@ -175,9 +175,16 @@ fn bad_images_in_a_folder_are_reported_and_outputs_never_overwrite_inputs() {
             .arg(&imgs)
             .arg("--out")
             .arg(out)
+            .args(extra)
             .assert()
     };
+    let run = |out: &Path| run_with(out, &[]);
+    // A predictions file predict did not write is replaced only with --force.
     run(&out)
+        .code(1)
+        .stderr(predicate::str::contains("predictions.jsonl"))
+        .stderr(predicate::str::contains("--force"));
+    run_with(&out, &["--force"])
         .code(1)
         .stderr(predicate::str::contains("00002.jpg"))
         .stderr(predicate::str::contains(

@@ -36,8 +36,13 @@ fn a_tiny_oracle_run_writes_records_and_prints_json() {
     assert_eq!(lines.lines().count(), 1);
     let rec = out.join("trials").join("ss-2-000").join("oracle");
     assert!(rec.join("step-00.png").is_file() && rec.join("step-00.world.json").is_file());
-    // The same seed gives the same table.
-    let b = mtgrasp().args(args).arg(&out).assert().success();
+    // The same seed gives the same table (in a folder of its own: a finished run is not
+    // written over).
+    let b = mtgrasp()
+        .args(args)
+        .arg(dir.path().join("again"))
+        .assert()
+        .success();
     assert_eq!(b.get_output().stdout, a.get_output().stdout);
 }
 
@@ -57,7 +62,6 @@ fn bad_input_gives_clear_errors() {
     run(&["--tasks", "cs,xs"]).stderr(contains("unknown task"));
     run(&["--objects", "5-2"]).stderr(contains("MIN <= MAX"));
     run(&["--objects", "7-9"]).stderr(contains("none of the tasks"));
-    run(&["--perception", "model"]).stderr(contains("--weights"));
     run(&["--perception", "model", "--weights", "/nonexistent/run"]).stderr(contains("weights"));
     run(&["--perception", "magic"]).stderr(contains("unknown perception"));
     run(&["--record", "cs-9-000"]).stderr(contains("not a trial"));

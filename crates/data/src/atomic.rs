@@ -7,6 +7,10 @@ use std::path::Path;
 /// Writes a file atomically: the content goes to a temporary file in the same folder,
 /// is flushed to disk, then renamed over `path`. Readers see the old file or the new one,
 /// never a part. Creates missing parent folders.
+///
+/// The file gets the permissions of any file the process creates (`0666` less the umask:
+/// `0644` as usual), or, replacing a file, that file's permissions. This is the one atomic
+/// writer of the workspace (ONNX export goes through it too).
 pub fn write_atomic(
     path: &Path,
     fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
@@ -23,6 +27,9 @@ pub fn write_atomic(
     let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
     let result = (|| {
         let file = std::fs::File::create(&tmp)?;
+        if let Ok(meta) = std::fs::metadata(path) {
+            file.set_permissions(meta.permissions())?;
+        }
         let mut w = std::io::BufWriter::new(file);
         fill(&mut w)?;
         let file = w.into_inner().map_err(|e| e.into_error())?;
@@ -82,6 +89,24 @@ mod tests {
         assert_eq!(std::fs::read(&p).unwrap(), b"old");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
         write_atomic_bytes(&dir.path().join("sub/b.txt"), b"new").unwrap();
+    }
+
+    #[test]
+    fn files_get_the_usual_permissions_and_keep_a_replaced_files() {
+        let dir = tempfile::tempdir().unwrap();
+        let plain = dir.path().join("plain");
+        std::fs::File::create(&plain).unwrap();
+        let p = dir.path().join("a.onnx");
+        write_atomic_bytes(&p, b"x").unwrap();
+        let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions();
+        assert_eq!(mode(&p), mode(&plain), "as any file the process creates");
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o600)).unwrap();
+            write_atomic_bytes(&p, b"y").unwrap();
+            assert_eq!(mode(&p).mode() & 0o777, 0o600);
+        }
     }
 
     #[test]

@@ -18,7 +18,8 @@
 //!
 //! Every loader has a strict form (`load`: the first error) and a checked form
 //! (`load_checked`: everything that loaded plus every [`Problem`], each naming its file
-//! and line). Every file is written atomically ([`atomic`]).
+//! and line). Every file is written atomically ([`atomic`]), and no output replaces an
+//! input or a file its command did not write ([`outputs`]).
 //!
 //! Pixel coordinates are 0-based pixel indices everywhere in memory (VOC files are 1-based
 //! on disk and converted on read and write). Depth is in metres.
@@ -34,6 +35,7 @@ pub mod classes;
 pub mod cornell;
 mod error;
 pub mod image_io;
+pub mod outputs;
 mod report;
 mod sample;
 pub mod split;

@@ -31,7 +31,6 @@ use mtgrasp_model::{
     UpsampleMode,
 };
 use serde_json::json;
-use std::io::Write;
 use std::path::Path;
 
 /// Metadata key of the model configuration (JSON).
@@ -152,22 +151,15 @@ pub fn to_bytes(model: &ModelProto) -> Vec<u8> {
     prost::Message::encode_to_vec(model)
 }
 
-/// Exports `net` to `path` atomically (a temporary file in the same folder, then rename).
+/// Exports `net` to `path` atomically, through the workspace's one atomic writer
+/// ([`mtgrasp_data::atomic::write_atomic_bytes`]: a temporary file in the same folder, then
+/// rename; the permissions of any file the process creates).
 pub fn write_onnx(net: &MultiTaskNet, path: &Path, opts: &ExportOptions) -> Result<(), OnnxError> {
     let bytes = to_bytes(&export(net, opts)?);
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    let io = |source: std::io::Error| OnnxError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let mut tmp = tempfile::NamedTempFile::new_in(dir).map_err(io)?;
-    tmp.write_all(&bytes).map_err(io)?;
-    tmp.as_file().sync_all().map_err(io)?;
-    tmp.persist(path).map_err(|e| io(e.error))?;
-    Ok(())
+    mtgrasp_data::atomic::write_atomic_bytes(path, &bytes).map_err(|e| OnnxError::Io {
+        path: e.path,
+        source: std::io::Error::other(e.message),
+    })
 }
 
 fn metadata(cfg: &ModelConfig) -> Result<Vec<StringStringEntryProto>, OnnxError> {

@@ -5,6 +5,7 @@ use anyhow::Context;
 use clap::Args;
 use mtgrasp_data::Dataset;
 use mtgrasp_data::image_io::load_rgb;
+use mtgrasp_data::outputs::OutputPlan;
 use mtgrasp_infer::files::save_png;
 use mtgrasp_scene::draw::{DrawStyle, draw_sample};
 use std::path::PathBuf;
@@ -18,9 +19,12 @@ pub struct ShowArgs {
     /// Sample id as the data set names it (Cornell `pcdNNNN`, VMRD `NNNNN`).
     #[arg(long, value_name = "ID")]
     pub sample: String,
-    /// Output PNG file.
+    /// Output PNG file; one that exists is replaced only with --force, an input never.
     #[arg(long, value_name = "FILE.png")]
     pub out: PathBuf,
+    /// Replace --out when it exists (never an input).
+    #[arg(long)]
+    pub force: bool,
     /// Data set format; guessed from the folder when left out.
     #[arg(long, value_enum)]
     pub format: Option<FormatArg>,
@@ -63,6 +67,13 @@ pub fn run_show(a: ShowArgs) -> anyhow::Result<ExitCode> {
             ids.join(", ")
         )
     })?;
+    let mut plan = OutputPlan::new("data show", a.force);
+    plan.input("the data set", &a.dir)
+        .input("the sample's image", &sample.image_path);
+    if let Some(d) = &sample.depth_path {
+        plan.input("the sample's depth", d);
+    }
+    plan.file(&a.out).check()?;
     let mut img = load_rgb(&sample.image_path)?;
     draw_sample(&mut img, sample, &dataset.classes, &DrawStyle::default());
     save_png(&a.out, &img)?;

@@ -14,9 +14,13 @@ pub struct ExportArgs {
     /// Weights: a `.safetensors` file, a checkpoint folder, or a training output folder.
     #[arg(long, value_name = "DIR_OR_FILE")]
     pub weights: PathBuf,
-    /// The ONNX file to write (atomically; an existing file of that name is replaced).
+    /// The ONNX file to write (atomically). A file of that name that exists is replaced
+    /// only with --force, and the weights never.
     #[arg(long, value_name = "FILE")]
     pub out: PathBuf,
+    /// Replace --out when it exists (never the weights).
+    #[arg(long)]
+    pub force: bool,
     /// ONNX opset (13 to 21).
     #[arg(long, default_value_t = ExportOptions::default().opset)]
     pub opset: i64,
@@ -31,16 +35,34 @@ pub fn run(a: ExportArgs) -> anyhow::Result<ExitCode> {
             a.out.display()
         );
     }
-    if let (Ok(o), Ok(w)) = (a.out.canonicalize(), file.canonicalize())
-        && o == w
+    // `newdir/` names a folder, which the system would only say is "Not a directory".
+    if a.out
+        .as_os_str()
+        .to_string_lossy()
+        .ends_with(std::path::MAIN_SEPARATOR)
     {
-        anyhow::bail!("{}: --out is the weights file itself", a.out.display());
+        anyhow::bail!(
+            "{}: --out ends with {}, so it names a folder; name the .onnx file to write \
+             (for example {}model.onnx)",
+            a.out.display(),
+            std::path::MAIN_SEPARATOR,
+            a.out.display()
+        );
     }
     if let Some(dir) = a.out.parent().filter(|p| !p.as_os_str().is_empty())
         && !dir.is_dir()
     {
-        anyhow::bail!("{}: the folder does not exist", dir.display());
+        mtgrasp_data::atomic::check_output_folder(dir, "the folder of --out")?;
+        anyhow::bail!(
+            "{}: the folder of --out does not exist; make it first",
+            dir.display()
+        );
     }
+    let mut plan = mtgrasp_data::outputs::OutputPlan::new("export", a.force);
+    plan.input("--weights", &a.weights)
+        .input("--weights", &file)
+        .file(&a.out);
+    plan.check()?;
     let net = MultiTaskNet::load(&file, &Device::flex())?;
     let opts = ExportOptions { opset: a.opset };
     write_onnx(&net, &a.out, &opts).with_context(|| format!("exporting {}", file.display()))?;

@@ -59,16 +59,31 @@ pub fn weights_or_builtin(
     model: mtgrasp_infer::BuiltinModel,
     why: Option<&str>,
 ) -> anyhow::Result<std::path::PathBuf> {
+    let (file, note) = weights_or_builtin_note(weights, model, why)?;
+    if let Some(note) = note {
+        println!("{note}");
+    }
+    Ok(file)
+}
+
+/// [`weights_or_builtin`] without printing: the weights, and when the built-in model was
+/// chosen, the sentence saying so (for a command whose stdout is its answer, to print on
+/// stderr).
+pub fn weights_or_builtin_note(
+    weights: Option<std::path::PathBuf>,
+    model: mtgrasp_infer::BuiltinModel,
+    why: Option<&str>,
+) -> anyhow::Result<(std::path::PathBuf, Option<String>)> {
     if let Some(w) = weights {
-        return Ok(w);
+        return Ok((w, None));
     }
     let file = model.weights()?;
     let why = why.map_or(String::new(), |w| format!(", chosen because {w}"));
-    println!(
+    let note = format!(
         "no --weights: the built-in model {model} ({}){why}",
         file.display()
     );
-    Ok(file)
+    Ok((file, Some(note)))
 }
 
 /// Score above which `predict`, `plan` and `draw` show and plan objects and grasps by

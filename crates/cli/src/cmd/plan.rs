@@ -48,9 +48,13 @@ pub struct DrawArgs {
     /// or the image folder itself; `<id>.png`, `<id>.jpg` and `<id>r.png` are found.
     #[arg(long, value_name = "DIR")]
     pub images: PathBuf,
-    /// Output folder; one `<id>.png` per record.
+    /// Output folder; one `<id>.png` per record. Pictures an earlier `draw` wrote there
+    /// are replaced; any other file is refused without --force, and an input always.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
+    /// Replace files in --out that `draw` did not write (never an input).
+    #[arg(long)]
+    pub force: bool,
     /// Also number the pick order for this target (class name or object index).
     #[arg(long, value_name = "CLASS_OR_INDEX")]
     pub target: Option<Target>,
@@ -222,6 +226,46 @@ fn draw_record(
     Ok(out)
 }
 
+/// Checks the pictures `draw` will write before drawing ([`mtgrasp_data::outputs`]):
+/// never into the image folder (nor its data set's `JPEGImages`), never over an image or
+/// the predictions file, nor over a file `draw` did not write (without --force); one
+/// picture per image id. Then records them as `draw`'s.
+fn check_draw_outputs(a: &DrawArgs, records: &[PredictionRecord]) -> anyhow::Result<()> {
+    let mut plan = mtgrasp_data::outputs::OutputPlan::new("draw", a.force);
+    plan.input("--pred", &a.pred);
+    plan.input("image", &a.images);
+    plan.input("image", &a.images.join("JPEGImages"));
+    let mut first: std::collections::BTreeMap<&str, usize> = std::collections::BTreeMap::new();
+    let mut found = Vec::with_capacity(records.len());
+    for (i, r) in records.iter().enumerate() {
+        if let Some(j) = first.insert(r.image.as_str(), i) {
+            bail!(
+                "{}: records {} and {} are both of image \"{}\", and their pictures would \
+                 replace each other",
+                a.pred.display(),
+                j + 1,
+                i + 1,
+                r.image
+            );
+        }
+        found.push(find_image(&a.images, &r.image).ok());
+    }
+    for image in found.iter().flatten() {
+        plan.input("--images", image);
+    }
+    plan.folder(
+        "--out",
+        &a.out,
+        records
+            .iter()
+            .zip(&found)
+            .map(|(r, f)| (picture_file_name(&r.image), f.as_deref())),
+    );
+    plan.check()?;
+    let _ = plan.claim()?;
+    Ok(())
+}
+
 /// Runs `mtgrasp draw`.
 pub fn run_draw(a: DrawArgs) -> anyhow::Result<ExitCode> {
     if !(0.0..=1.0).contains(&a.min_score) {
@@ -234,19 +278,7 @@ pub fn run_draw(a: DrawArgs) -> anyhow::Result<ExitCode> {
     if !a.images.is_dir() {
         bail!("{}: not a folder (--images)", a.images.display());
     }
-    mtgrasp_data::atomic::check_output_folder(&a.out, "--out")?;
-    let inside_images = ["", "JPEGImages"].iter().any(|sub| {
-        match (a.images.join(sub).canonicalize(), a.out.canonicalize()) {
-            (Ok(i), Ok(o)) => i == o,
-            _ => false,
-        }
-    });
-    if inside_images {
-        bail!(
-            "{}: --out is the image folder; the pictures would replace the images: choose another folder",
-            a.out.display()
-        );
-    }
+    check_draw_outputs(&a, &records)?;
     let style = DrawStyle::default();
     let bar = if records.len() > 1 {
         let bar = ProgressBar::new(records.len() as u64);

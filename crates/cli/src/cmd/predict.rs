@@ -2,10 +2,13 @@
 //! `mtgrasp_infer::predict`.
 
 use clap::Args;
+use mtgrasp_data::outputs::OutputPlan;
 use mtgrasp_infer::BuiltinModel;
+use mtgrasp_infer::files::{find_depth, image_id, list_images, picture_file_name, plan_file_name};
 use mtgrasp_infer::predict::{PredictRequest, predict_images};
 use mtgrasp_scene::{PickPlan, Target};
-use std::path::PathBuf;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// Arguments of `mtgrasp predict`.
@@ -28,9 +31,14 @@ pub struct PredictArgs {
     /// printed and saved as `ID.plan.json`.
     #[arg(long, value_name = "CLASS_OR_INDEX")]
     pub target: Option<Target>,
-    /// Output folder: `predictions.jsonl`, one annotated `ID.png` per image.
+    /// Output folder: `predictions.jsonl`, one annotated `ID.png` per image. Files in it
+    /// that an earlier `predict` wrote are replaced; any other file there is refused
+    /// without --force, and an input always.
     #[arg(long, value_name = "DIR", default_value = "predict-out")]
     pub out: PathBuf,
+    /// Replace files in --out that `predict` did not write (never an input).
+    #[arg(long)]
+    pub force: bool,
     /// burn backend: flex (CPU), or in a GPU build cuda, cuda:N, wgpu,
     /// wgpu:N, wgpu:cpu (README, section GPU).
     #[arg(long, default_value = "flex")]
@@ -90,11 +98,67 @@ fn print_plan(plan: &PickPlan) {
     }
 }
 
+/// The images `--image` names, refusing two with the same id (`01121.jpg` and
+/// `01121.png`): the predictions file would hold the id twice and one picture would
+/// replace the other.
+fn images_with_ids(image: &Path) -> anyhow::Result<Vec<(PathBuf, String)>> {
+    let mut seen: BTreeMap<String, PathBuf> = BTreeMap::new();
+    let mut out = Vec::new();
+    for path in list_images(image)? {
+        let id = image_id(&path);
+        if let Some(first) = seen.insert(id.clone(), path.clone()) {
+            anyhow::bail!(
+                "{} and {} have the same image id \"{id}\": the predictions file would hold \
+                 it twice and one picture would replace the other; rename or move one of them",
+                first.display(),
+                path.display()
+            );
+        }
+        out.push((path, id));
+    }
+    Ok(out)
+}
+
+/// Checks every output of the run before any work ([`mtgrasp_data::outputs`]): none
+/// replaces an image, a depth file or the weights, nor a file `predict` did not write
+/// (without --force); then records them as `predict`'s.
+fn check_outputs(a: &PredictArgs, weights: &Path) -> anyhow::Result<mtgrasp_data::outputs::Claim> {
+    let images = images_with_ids(&a.image)?;
+    let mut plan = OutputPlan::new("predict", a.force);
+    plan.input("--weights", weights);
+    if let Ok(file) = mtgrasp_infer::weights::resolve_weights(weights) {
+        plan.input("--weights", &file);
+    }
+    plan.input("--image", &a.image);
+    if let Some(d) = &a.depth {
+        plan.input("--depth", d);
+    }
+    for (path, id) in &images {
+        plan.input("--image", path);
+        if let Some(d) = &a.depth
+            && d.is_dir()
+            && let Ok(file) = find_depth(d, id)
+        {
+            plan.input("--depth", &file);
+        }
+    }
+    let mut files: Vec<(String, Option<&Path>)> = vec![("predictions.jsonl".into(), None)];
+    for (path, id) in &images {
+        files.push((picture_file_name(id), Some(path.as_path())));
+        if a.target.is_some() {
+            files.push((plan_file_name(id), Some(path.as_path())));
+        }
+    }
+    plan.folder("--out", &a.out, files);
+    plan.check()?;
+    Ok(plan.claim()?)
+}
+
 /// Runs `mtgrasp predict`.
 pub fn run(a: PredictArgs) -> anyhow::Result<ExitCode> {
     let postprocess = a.thresholds.postprocess();
     let weights = crate::cmd::weights_or_builtin(
-        a.weights,
+        a.weights.clone(),
         BuiltinModel::for_input(a.depth.is_some()),
         Some(if a.depth.is_some() {
             "--depth is given"
@@ -102,6 +166,11 @@ pub fn run(a: PredictArgs) -> anyhow::Result<ExitCode> {
             "no --depth is given"
         }),
     )?;
+    if !(0.0..=1.0).contains(&a.min_score) {
+        anyhow::bail!("--min-score must be in [0, 1], got {}", a.min_score);
+    }
+    postprocess.validate()?;
+    let claim = check_outputs(&a, &weights)?;
     let req = PredictRequest {
         weights,
         image: a.image,
@@ -135,9 +204,16 @@ pub fn run(a: PredictArgs) -> anyhow::Result<ExitCode> {
         if let Some(p) = &r.plan {
             print_plan(p);
         }
-    })?;
+    })
+    .inspect_err(|_| claim.undo_unused())?;
     let n = summary.images.len();
-    let total: f64 = summary.images.iter().map(|r| ms(r.timings.total())).sum();
+    // `+ 0.0`: an empty f64 sum is -0.0, printed "-0" (no image succeeded)
+    let total: f64 = summary
+        .images
+        .iter()
+        .map(|r| ms(r.timings.total()))
+        .sum::<f64>()
+        + 0.0;
     println!(
         "{n} image(s) with {} in {:.0} ms ({:.1} ms per image); wrote {} and the pictures in {}",
         summary.weights.display(),

@@ -7,17 +7,20 @@ use anyhow::{Context, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use mtgrasp_data::DepthImage;
+use mtgrasp_data::atomic::write_atomic_bytes;
 use mtgrasp_data::image_io::RgbImage;
+use mtgrasp_data::outputs::{OutputPlan, RunFolder, RunFolderRule, check_run_folder};
 use mtgrasp_infer::Predictor;
 use mtgrasp_scene::{PostprocessConfig, Scene};
 use mtgrasp_sim::bench::{
-    BenchConfig, Observation, Oracle, Perception, Summary, Task, TrialRecord, run_trials,
-    summarise, table_text, trial_specs,
+    BenchConfig, Journal, Observation, Oracle, Perception, RUN_FILE, RunSettings, StoredTrial,
+    Summary, TRIALS_FILE, Task, TrialRecord, TrialSpec, read_run_file, run_trials, summarise,
+    table_text, trial_specs, write_run_file, write_trials,
 };
 use mtgrasp_sim::class_indices;
 use std::collections::BTreeMap;
-use std::io::Write;
-use std::path::PathBuf;
+use std::io::Read;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Mutex;
 use std::time::Instant;
@@ -26,7 +29,8 @@ use std::time::Instant;
 #[derive(Args)]
 pub struct SimBenchArgs {
     /// Trained network for the `model` and `no-reasoning` variants (a `.safetensors`
-    /// file, a checkpoint folder or a training run's folder).
+    /// file, a checkpoint folder or a training run's folder). Left out, the built-in pile
+    /// model `models/vmrd-sim` (said on stderr).
     #[arg(long)]
     pub weights: Option<PathBuf>,
     /// Perception variants, comma-separated: model, oracle, no-reasoning. Default:
@@ -46,9 +50,18 @@ pub struct SimBenchArgs {
     /// Run seed: the same seed gives the same table.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Output folder: trials.jsonl, table.md, summary.json, trials/ID/ for --record.
+    /// Output folder: sim-bench.json (the run's settings), trials.jsonl (each trial's
+    /// record as it finishes), table.md, summary.json, trials/ID/ for --record. It must be
+    /// new or empty, or hold an interrupted run to continue with --resume.
     #[arg(long, default_value = "sim-bench-out")]
     pub out: PathBuf,
+    /// Finish the run in --out: keep the trials it finished, run the others. Refused when
+    /// the settings differ from the run's (each difference named).
+    #[arg(long)]
+    pub resume: bool,
+    /// Write into --out even though it holds files: an earlier run is started over.
+    #[arg(long, conflicts_with = "resume")]
+    pub force: bool,
     /// Print `{"variant": {"cs": {"3": {"trials", "success"}}}}` instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -56,8 +69,8 @@ pub struct SimBenchArgs {
     /// repeatable or comma-separated.
     #[arg(long, value_delimiter = ',')]
     pub record: Vec<String>,
-    /// Moves (grasp attempts) per trial before it fails.
-    #[arg(long, default_value_t = 10)]
+    /// Moves (grasp attempts) per trial before it fails (1 to 100).
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=100))]
     pub max_moves: u32,
     /// Gripper: largest opening, metres (the paper's Baxter: 0.075).
     #[arg(value_parser = crate::cmd::number_f32, long, default_value_t = 0.075)]
@@ -81,8 +94,8 @@ pub struct SimBenchArgs {
     /// wgpu:N, wgpu:cpu (README, section GPU).
     #[arg(long, default_value = "flex")]
     pub device: String,
-    /// Worker threads (default: one per CPU).
-    #[arg(long)]
+    /// Worker threads, 1 to 256 (default: one per CPU).
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=256))]
     pub threads: Option<usize>,
     /// No progress bar.
     #[arg(long)]
@@ -118,6 +131,28 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
         return Err(format!("image size {s:?} out of range (64x48..1920x1440)"));
     }
     Ok((w, h))
+}
+
+/// The size and FNV-1a 64-bit hash of a file's bytes: what `--resume` compares to know
+/// that the network is the same.
+fn file_digest(path: &Path) -> anyhow::Result<String> {
+    let mut f = std::fs::File::open(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut len: u64 = 0;
+    let mut buf = vec![0u8; 1 << 16];
+    loop {
+        let n = f
+            .read(&mut buf)
+            .with_context(|| format!("reading {}", path.display()))?;
+        if n == 0 {
+            break;
+        }
+        len += n as u64;
+        for &b in &buf[..n] {
+            hash = (hash ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    Ok(format!("{len} bytes, fnv1a64 {hash:016x}"))
 }
 
 /// The trained network as a perception; `reasoning: false` drops its relations (the
@@ -205,36 +240,134 @@ pub fn run(a: SimBenchArgs) -> anyhow::Result<ExitCode> {
             .map(|s| s.trim().to_lowercase())
             .collect()
     };
-    variants.dedup();
+    // Each variant once, in the order first given.
+    let mut seen = std::collections::BTreeSet::new();
+    variants.retain(|v| seen.insert(v.clone()));
     for v in &variants {
         if !["model", "oracle", "no-reasoning"].contains(&v.as_str()) {
             bail!("unknown perception {v:?} (model, oracle, no-reasoning)");
         }
     }
     let needs_model = variants.iter().any(|v| v != "oracle");
-    let predictor = match (&a.weights, needs_model) {
-        (Some(w), true) => {
-            let device = mtgrasp_model::device_from_name(&a.device)?;
-            let (p, file) = Predictor::load(w, device, PostprocessConfig::default())
-                .with_context(|| format!("loading --weights {}", w.display()))?;
-            if !a.quiet {
-                eprintln!("network: {}", file.display());
-            }
-            Some(Mutex::new(p))
-        }
-        (None, true) => bail!("the model and no-reasoning perceptions need --weights"),
-        _ => None,
-    };
     let specs = trial_specs(&cfg);
     for id in &a.record {
         if !specs.iter().any(|s| &s.id == id) {
             bail!("--record {id:?} is not a trial of this run (ids look like cs-3-000)");
         }
     }
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    // The network: --weights, or the built-in pile model.
+    let weights = if needs_model {
+        let (w, note) = crate::cmd::weights_or_builtin_note(
+            a.weights.clone(),
+            mtgrasp_infer::BuiltinModel::VmrdSim,
+            Some("sim-bench's piles are VMRD-like"),
+        )?;
+        if let Some(note) = note {
+            eprintln!("{note}");
+        }
+        Some(w)
+    } else {
+        None
+    };
+    // The output folder, before any work: one run's (mtgrasp_data::outputs).
+    let state = check_run_folder(
+        &a.out,
+        &RunFolderRule {
+            command: "sim-bench",
+            flag: "--out",
+            run_file: RUN_FILE,
+            resume: a.resume,
+            force: a.force,
+            resume_without_run_file: false,
+        },
+    )?;
+    let mut outputs = OutputPlan::new("sim-bench", true);
+    if let Some(w) = &weights {
+        outputs.input("--weights", w);
+    }
+    let names = [RUN_FILE, TRIALS_FILE, "table.md", "summary.json"];
+    outputs.folder("--out", &a.out, names.map(|n| (n.to_string(), None)));
+    outputs.check()?;
+    // What the records depend on besides the bench: the network's file and content, the
+    // device.
+    let mut other = BTreeMap::new();
+    let network = match &weights {
+        Some(w) => {
+            let file = mtgrasp_infer::weights::resolve_weights(w)
+                .with_context(|| format!("--weights {}", w.display()))?;
+            let shown = file.canonicalize().unwrap_or_else(|_| file.clone());
+            other.insert("weights".to_string(), shown.display().to_string());
+            other.insert("weights content".to_string(), file_digest(&file)?);
+            other.insert("device".to_string(), a.device.trim().to_ascii_lowercase());
+            Some(file)
+        }
+        None => None,
+    };
+    let settings = RunSettings::new(cfg.clone(), variants.clone(), a.record.clone(), other);
+    let resuming = a.resume && state == RunFolder::HoldsRun;
+    if resuming {
+        let stored = read_run_file(&a.out)?;
+        let differ = stored.differences(&settings);
+        if !differ.is_empty() {
+            bail!(
+                "{}: the run in this folder was made with {}; --resume needs the same \
+                 settings (or choose another folder)",
+                a.out.join(RUN_FILE).display(),
+                differ.join(", ")
+            );
+        }
+    }
+    let predictor = match &network {
+        Some(file) => {
+            let device = mtgrasp_model::device_from_name(&a.device)?;
+            let (p, file) = Predictor::load(file, device, PostprocessConfig::default())
+                .with_context(|| format!("loading --weights {}", file.display()))?;
+            if !a.quiet {
+                eprintln!("network: {}", file.display());
+            }
+            Some(Mutex::new(p))
+        }
+        None => None,
+    };
+    if !resuming {
+        // A new run (or one started over with --force): no table of another run is left
+        // beside its records.
+        for stale in ["table.md", "summary.json"] {
+            let p = a.out.join(stale);
+            if p.is_file() {
+                std::fs::remove_file(&p).with_context(|| format!("removing {}", p.display()))?;
+            }
+        }
+        write_run_file(&a.out, &settings)?;
+    }
+    let (journal, stored) = Journal::open(&a.out, resuming)?;
+    // The trials finished before, by variant and id.
+    let mut done: BTreeMap<(String, String), StoredTrial> = BTreeMap::new();
+    for t in stored {
+        let key = (t.record.variant.clone(), t.record.id.clone());
+        let known = variants.contains(&key.0) && specs.iter().any(|s| s.id == key.1);
+        if !known {
+            bail!(
+                "{}: trial {} of perception {} is not part of this run",
+                a.out.join(TRIALS_FILE).display(),
+                key.1,
+                key.0
+            );
+        }
+        done.insert(key, t);
+    }
+    if resuming && !a.quiet && !a.json {
+        eprintln!(
+            "resuming {}: {} of {} trials already finished",
+            a.out.display(),
+            done.len(),
+            specs.len() * variants.len()
+        );
+    }
     let oracle = Oracle {
         jaw_size: cfg.robot.jaw_size,
     };
+    let lines: Mutex<BTreeMap<(String, String), String>> = Mutex::new(BTreeMap::new());
     let mut all: Vec<(String, Vec<TrialRecord>)> = Vec::new();
     for v in &variants {
         let model;
@@ -248,6 +381,11 @@ pub fn run(a: SimBenchArgs) -> anyhow::Result<ExitCode> {
                 &model
             }
         };
+        let todo: Vec<TrialSpec> = specs
+            .iter()
+            .filter(|s| !done.contains_key(&(v.clone(), s.id.clone())))
+            .cloned()
+            .collect();
         let bar = if a.quiet || a.json {
             ProgressBar::hidden()
         } else {
@@ -260,41 +398,69 @@ pub fn run(a: SimBenchArgs) -> anyhow::Result<ExitCode> {
             .progress_chars("=> "),
         );
         bar.set_prefix(v.clone());
+        bar.set_position((specs.len() - todo.len()) as u64);
         let t0 = Instant::now();
         let out = &a.out;
-        let record = |s: &mtgrasp_sim::bench::TrialSpec| {
+        let record = |s: &TrialSpec| {
             a.record
                 .contains(&s.id)
                 .then(|| out.join("trials").join(&s.id).join(v))
         };
-        let progress = || bar.inc(1);
-        let records = run_trials(&cfg, &specs, perception, a.threads, &record, &progress)?;
+        let finished = |r: &TrialRecord| -> Result<(), mtgrasp_sim::SimError> {
+            let line = journal.append(r)?;
+            if let Ok(mut l) = lines.lock() {
+                l.insert((r.variant.clone(), r.id.clone()), line);
+            }
+            bar.inc(1);
+            Ok(())
+        };
+        let new = run_trials(&cfg, &todo, perception, a.threads, &record, &finished)?;
         bar.finish_and_clear();
         if !a.quiet && !a.json {
             eprintln!(
                 "{v}: {} trials in {:.1} s",
-                records.len(),
+                new.len(),
                 t0.elapsed().as_secs_f64()
             );
         }
+        let mut new: BTreeMap<String, TrialRecord> =
+            new.into_iter().map(|r| (r.id.clone(), r)).collect();
+        let records: Vec<TrialRecord> = specs
+            .iter()
+            .filter_map(|s| {
+                new.remove(&s.id).or_else(|| {
+                    done.get(&(v.clone(), s.id.clone()))
+                        .map(|t| t.record.clone())
+                })
+            })
+            .collect();
         all.push((v.clone(), records));
     }
-    let mut jsonl = std::io::BufWriter::new(
-        std::fs::File::create(a.out.join("trials.jsonl")).context("creating trials.jsonl")?,
-    );
-    for (_, rs) in &all {
-        for r in rs {
-            serde_json::to_writer(&mut jsonl, r)?;
-            jsonl.write_all(b"\n")?;
+    // The records in table order (variant by variant, trial by trial), each line as it was
+    // journalled: the file an uninterrupted run writes.
+    let lines = lines
+        .into_inner()
+        .map_err(|_| anyhow::anyhow!("the records' lock is poisoned"))?;
+    let mut ordered: Vec<&str> = Vec::with_capacity(specs.len() * variants.len());
+    for v in &variants {
+        for s in &specs {
+            let key = (v.clone(), s.id.clone());
+            let line = lines
+                .get(&key)
+                .map(String::as_str)
+                .or_else(|| done.get(&key).map(|t| t.line.as_str()))
+                .with_context(|| format!("no record of trial {} of {v}", s.id))?;
+            ordered.push(line);
         }
     }
-    jsonl.flush()?;
+    drop(journal);
+    write_trials(&a.out, ordered)?;
     let summaries: Vec<(String, Summary)> = all
         .iter()
         .map(|(v, rs)| (v.clone(), summarise(rs)))
         .collect();
     let table = table_text(&summaries);
-    std::fs::write(a.out.join("table.md"), &table)?;
+    write_atomic_bytes(&a.out.join("table.md"), table.as_bytes())?;
     let mut json = serde_json::Map::new();
     for (v, s) in &summaries {
         let mut tasks = serde_json::Map::new();
@@ -313,11 +479,12 @@ pub fn run(a: SimBenchArgs) -> anyhow::Result<ExitCode> {
         json.insert(v.clone(), serde_json::Value::Object(tasks));
     }
     let json = serde_json::Value::Object(json);
-    std::fs::write(
-        a.out.join("summary.json"),
+    write_atomic_bytes(
+        &a.out.join("summary.json"),
         serde_json::to_string_pretty(
             &serde_json::json!({"table": json, "summaries": summaries.iter().map(|(v, s)| (v.clone(), s)).collect::<BTreeMap<_, _>>()}),
-        )?,
+        )?
+        .as_bytes(),
     )?;
     if a.json {
         println!("{json}");

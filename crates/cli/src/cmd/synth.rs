@@ -143,25 +143,20 @@ pub fn run(a: SynthArgs) -> anyhow::Result<ExitCode> {
         resume: a.resume,
     };
     opts.validate()?;
-    if !a.resume && !a.force && a.out.is_dir() {
-        let occupied = std::fs::read_dir(&a.out)
-            .with_context(|| format!("{}: cannot list the folder", a.out.display()))?
-            .next()
-            .is_some();
-        if occupied {
-            anyhow::bail!(
-                "{} is not empty{}: pass --resume to finish or extend the data set in it, \
-                 --force to write over it, or choose another folder",
-                a.out.display(),
-                if a.out.join("synth.json").is_file() {
-                    " (it holds a synthesised data set, synth.json)"
-                } else {
-                    ""
-                }
-            );
-        }
-    }
-    mtgrasp_data::atomic::check_output_folder(&a.out, "--out")?;
+    // A data set is never written over by accident (mtgrasp_data::outputs): a folder that
+    // is not empty needs --resume (an interrupted first run has no synth.json yet) or
+    // --force.
+    mtgrasp_data::outputs::check_run_folder(
+        &a.out,
+        &mtgrasp_data::outputs::RunFolderRule {
+            command: "synth",
+            flag: "--out",
+            run_file: "synth.json",
+            resume: a.resume,
+            force: a.force,
+            resume_without_run_file: true,
+        },
+    )?;
     let bar = if a.quiet {
         ProgressBar::hidden()
     } else {

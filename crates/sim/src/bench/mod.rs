@@ -37,9 +37,14 @@
 //! and its descent (`grasp_depth = max_grasp_depth = descend_depth`, so that a label's
 //! fingertips are where the robot's go).
 
+mod journal;
 mod table;
 mod trial;
 
+pub use journal::{
+    Journal, RUN_FILE, RunSettings, StoredTrial, TRIALS_FILE, read_run_file, write_run_file,
+    write_trials,
+};
 pub use table::{CellResult, Summary, paper_reference, summarise, table_text};
 pub use trial::{StepRecord, TrialRecord, TrialSpec, run_trial, trial_specs};
 
@@ -392,22 +397,31 @@ pub fn fits_gripper(
     e.x.min(e.y) <= max_opening - 2.0 * clearance
 }
 
-/// Runs `specs` in parallel (rayon, `threads` workers, default one per CPU; each trial
-/// single-threaded, so the records do not depend on the thread count), calling
-/// `progress` after each trial; `record(spec)` names the folder a trial is recorded in.
-/// Records come back in `specs` order.
+/// Runs `specs` in parallel (rayon, `threads` workers, 1 to [`crate::output::MAX_THREADS`],
+/// default one per CPU; each trial single-threaded, so the records do not depend on the
+/// thread count), handing each record to `finished` the moment its trial ends (from the
+/// worker that ran it: the caller journals it; an error stops the run); `record(spec)`
+/// names the folder a trial is recorded in. Records come back in `specs` order.
 pub fn run_trials(
     cfg: &BenchConfig,
     specs: &[TrialSpec],
     perception: &dyn Perception,
     threads: Option<usize>,
     record: &(dyn Fn(&TrialSpec) -> Option<std::path::PathBuf> + Sync),
-    progress: &(dyn Fn() + Sync),
+    finished: &(dyn Fn(&TrialRecord) -> Result<(), SimError> + Sync),
 ) -> Result<Vec<TrialRecord>, SimError> {
     use rayon::prelude::*;
     cfg.validate()?;
+    let max = crate::output::MAX_THREADS;
+    if let Some(t) = threads
+        && !(1..=max).contains(&t)
+    {
+        return Err(SimError::invalid(format!(
+            "threads must be 1 to {max}, got {t}"
+        )));
+    }
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.unwrap_or(0).min(256))
+        .num_threads(threads.unwrap_or(0))
         .build()
         .map_err(|e| SimError::invalid(format!("thread pool: {e}")))?;
     pool.install(|| {
@@ -415,9 +429,9 @@ pub fn run_trials(
             .par_iter()
             .map(|s| {
                 let dir = record(s);
-                let r = run_trial(cfg, s, perception, dir.as_deref());
-                progress();
-                r
+                let r = run_trial(cfg, s, perception, dir.as_deref())?;
+                finished(&r)?;
+                Ok(r)
             })
             .collect()
     })
