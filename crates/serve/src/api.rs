@@ -7,8 +7,9 @@
 //! | `image` | PNG or JPEG (base64 in JSON, a file part in multipart) | the colour image, required |
 //! | `depth` | 16-bit grey PNG, or one-channel TIFF (float or 16-bit) | depth, same size as `image` |
 //! | `depth_scale` | number > 0 | metres per depth unit; default 0.001 for 16-bit values (millimetres), 1 for float TIFF (metres) |
-//! | `fx`, `fy`, `cx`, `cy` | numbers | pinhole intrinsics in pixels, all four or none |
-//! | `camera_to_robot` | 4x4 numbers (nested, or 16 row-major) | the camera's pose in the robot base frame |
+//! | `fx`, `fy`, `cx`, `cy` | numbers | pinhole intrinsics in pixels, all four or none (or `intrinsics`: an object with exactly these four keys); `fx`, `fy` within 0.1 to 20 times the image's larger side, the principal point within the image and a margin of half its size |
+//! | `camera_to_robot` | 4x4 numbers (nested, or 16 row-major) | the camera's pose in the robot base frame: a rigid transform (orthonormal rotation, determinant +1), translation at most 100 m |
+//! | `depth_range_m` | `[min, max]` metres, default `[0.05, 10]` | the depth sensor's range: a grasp whose depth lies outside gets a `pose_error` naming `depth`; within `[0.001, 100]` |
 //! | `target` | class name, or object index of the answer | plan the picks that reach it |
 //! | `last_seen` | `[xmin, ymin, xmax, ymax]` | the target's box in an earlier frame (invisible-target rule) |
 //! | `min_score` | number in `[0, 1]`, default 0.25 | objects and grasps scoring above it are answered |
@@ -18,17 +19,25 @@
 //!
 //! In multipart every field is a part: `image` and `depth` file parts, the others text
 //! (`camera_to_robot` as JSON text). Unknown fields are refused, naming them.
+//!
+//! No pose is answered that the camera could not have seen (the bounds of
+//! `mtgrasp_geometry::camera`, "What may become a pose"): intrinsics out of a real camera's
+//! range for the image's size, a non-rigid or far-away `camera_to_robot` and a bad
+//! `depth_range_m` are 400s naming the field; a grasp whose depth lies outside the
+//! sensor's range gets a `pose_error`, never a number.
 
 use crate::ApiError;
 use base64::Engine;
-use mtgrasp_geometry::camera::{GraspPose, Intrinsics, Transform4};
+use mtgrasp_geometry::camera::{
+    DEFAULT_DEPTH_RANGE_M, GraspDepthConfig, GraspPose, Intrinsics, OutOfBounds, Transform4,
+};
 use mtgrasp_scene::{PickPlan, PredGrasp, PredObject, PredRelation, Target};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::collections::BTreeMap;
 
 /// The request fields a client may send.
-pub const FIELDS: [&str; 15] = [
+pub const FIELDS: [&str; 16] = [
     "image",
     "depth",
     "depth_scale",
@@ -44,6 +53,7 @@ pub const FIELDS: [&str; 15] = [
     "gripper_width_mm",
     "image_id",
     "intrinsics",
+    "depth_range_m",
 ];
 
 /// A detection request as a client builds it (serialises to the JSON body, images in
@@ -91,6 +101,9 @@ pub struct DetectRequest {
     /// Echoed as the answer's `image`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub image_id: Option<String>,
+    /// The depth sensor's range `[min, max]`, metres (default `[0.05, 10]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth_range_m: Option<[f64; 2]>,
 }
 
 impl DetectRequest {
@@ -254,6 +267,36 @@ pub(crate) struct Parsed {
     pub depth_offset_m: f64,
     pub gripper_width_mm: Option<f64>,
     pub image_id: String,
+    pub depth_range_m: [f64; 2],
+}
+
+/// An out-of-bounds pose input as a 400 naming its field.
+fn out_of_bounds(e: OutOfBounds) -> ApiError {
+    ApiError::field(e.field, e.message)
+}
+
+impl Parsed {
+    /// Checks the intrinsics (when given) against what a real camera of a `width x
+    /// height` image has: an error naming `fx`, `fy`, `cx` or `cy` otherwise.
+    pub fn check_intrinsics_for(&self, width: u32, height: u32) -> Result<(), ApiError> {
+        match &self.intrinsics {
+            Some(k) => k
+                .check_for_image(width as usize, height as usize)
+                .map_err(out_of_bounds),
+            None => Ok(()),
+        }
+    }
+
+    /// How the poses' depth is estimated: the defaults, with the request's
+    /// `depth_offset_m` and `depth_range_m`.
+    pub fn depth_config(&self) -> GraspDepthConfig {
+        GraspDepthConfig {
+            depth_offset_m: self.depth_offset_m,
+            min_depth_m: self.depth_range_m[0],
+            max_depth_m: self.depth_range_m[1],
+            ..GraspDepthConfig::default()
+        }
+    }
 }
 
 impl RawFields {
@@ -455,6 +498,16 @@ impl RawFields {
         if image_id.len() > 256 {
             return Err(ApiError::field("image_id", "at most 256 bytes"));
         }
+        let depth_range_m = match self.json("depth_range_m")? {
+            None => [DEFAULT_DEPTH_RANGE_M.0, DEFAULT_DEPTH_RANGE_M.1],
+            Some(v) => {
+                let r: [f64; 2] = numbers(&v, "depth_range_m")?.try_into().map_err(|_| {
+                    ApiError::field("depth_range_m", "must be [min, max] in metres")
+                })?;
+                mtgrasp_geometry::camera::check_depth_range(r[0], r[1]).map_err(out_of_bounds)?;
+                r
+            }
+        };
         Ok(Parsed {
             image,
             depth,
@@ -467,6 +520,7 @@ impl RawFields {
             depth_offset_m,
             gripper_width_mm,
             image_id,
+            depth_range_m,
         })
     }
 
@@ -482,6 +536,12 @@ impl RawFields {
                     "must be an object {\"fx\", \"fy\", \"cx\", \"cy\"}",
                 ));
             };
+            if let Some(unknown) = m.keys().find(|k| !names.contains(&k.as_str())) {
+                return Err(ApiError::field(
+                    "intrinsics",
+                    format!("unknown key {unknown:?}; the keys are fx, fy, cx, cy"),
+                ));
+            }
             for (i, n) in names.iter().enumerate() {
                 if self.get(n).is_some() {
                     return Err(ApiError::field(
@@ -571,8 +631,7 @@ fn transform(v: &Value) -> Result<Transform4, ApiError> {
     for (i, x) in flat.into_iter().enumerate() {
         t[i / 4][i % 4] = x;
     }
-    mtgrasp_geometry::camera::validate_transform(&t)
-        .map_err(|e| ApiError::field(F, e.to_string()))?;
+    mtgrasp_geometry::camera::check_transform(&t).map_err(out_of_bounds)?;
     Ok(t)
 }
 
@@ -619,5 +678,43 @@ mod tests {
         assert!(p.depth.is_none());
         let p = parse(r#"{"image": "AAEC", "target": 2}"#).unwrap();
         assert_eq!(p.target, Some(Target::Index(2)));
+        assert_eq!(p.depth_range_m, [0.05, 10.0]);
+        let p = parse(r#"{"image": "AAEC", "depth_range_m": [0.2, 20]}"#).unwrap();
+        assert_eq!(p.depth_config().max_depth_m, 20.0);
+    }
+
+    #[test]
+    fn unknown_intrinsics_keys_are_refused_naming_the_key() {
+        let e = parse(
+            r#"{"image": "AA==", "intrinsics": {"fx": 600, "fy": 600, "cx": 320, "cy": 240, "skew": 0}}"#,
+        )
+        .unwrap_err();
+        assert_eq!(e.field.as_deref(), Some("intrinsics"));
+        assert!(e.message.contains("\"skew\""), "{}", e.message);
+    }
+
+    #[test]
+    fn absurd_pose_inputs_are_refused_naming_the_field() {
+        let e = parse(
+            r#"{"image": "AA==", "camera_to_robot": [[1,0,0,1.7e308],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}"#,
+        )
+        .unwrap_err();
+        assert_eq!(e.field.as_deref(), Some("camera_to_robot"));
+        assert!(e.message.contains("100 m"), "{}", e.message);
+        for range in ["[0, 10]", "[1, 1e30]", "[2, 1]", "[1]"] {
+            let e =
+                parse(&format!(r#"{{"image": "AA==", "depth_range_m": {range}}}"#)).unwrap_err();
+            assert_eq!(e.field.as_deref(), Some("depth_range_m"), "{range}");
+        }
+        let p =
+            parse(r#"{"image": "AA==", "fx": 615, "fy": 615, "cx": 1e308, "cy": 240}"#).unwrap();
+        let e = p.check_intrinsics_for(640, 480).unwrap_err();
+        assert_eq!(e.field.as_deref(), Some("cx"));
+        let p =
+            parse(r#"{"image": "AA==", "fx": 1e308, "fy": 615, "cx": 320, "cy": 240}"#).unwrap();
+        let e = p.check_intrinsics_for(640, 480).unwrap_err();
+        assert_eq!(e.field.as_deref(), Some("fx"));
+        let p = parse(r#"{"image": "AA==", "fx": 615, "fy": 615, "cx": 320, "cy": 240}"#).unwrap();
+        assert!(p.check_intrinsics_for(640, 480).is_ok());
     }
 }
