@@ -140,7 +140,8 @@ fn bench_prints_the_table_and_checks_its_flags() {
         ))
         .stdout(predicate::str::contains("conv FLOPs per image"))
         .stdout(predicate::str::contains("| burn flex |"))
-        .stdout(predicate::str::contains("n/a: skipped (--python none)"));
+        // `--python none` neither starts nor mentions PyTorch (issue #29)
+        .stdout(predicate::str::contains("PyTorch eager").not());
     for (flag, value, message) in [
         ("--batch", "0", "1..=64"),
         ("--runs", "0", "1..=1000"),

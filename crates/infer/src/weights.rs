@@ -30,6 +30,14 @@ pub fn resolve_weights(path: &Path) -> Result<PathBuf, InferError> {
             "weights not found (no such file or folder)",
         ));
     }
+    if !path.is_dir() {
+        // a device, a pipe or a socket (`/dev/zero`): neither a file nor a folder
+        return Err(InferError::file(
+            path,
+            "not a weights file or folder (a device, pipe or socket): give a .safetensors \
+             file, a checkpoint folder or a training run folder",
+        ));
+    }
     let candidates = [
         path.join(MODEL_FILE),
         checkpoint_dir(path, "best").join(MODEL_FILE),
@@ -70,5 +78,13 @@ mod tests {
         );
         let e = resolve_weights(&run.join("nope")).unwrap_err().to_string();
         assert!(e.contains("nope") && e.contains("not found"), "{e}");
+        #[cfg(unix)]
+        {
+            let e = resolve_weights(Path::new("/dev/zero"))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("not a weights file or folder"), "{e}");
+            assert!(!e.contains("in this folder"), "{e}");
+        }
     }
 }

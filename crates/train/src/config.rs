@@ -296,7 +296,7 @@ impl OptimConfig {
 pub struct LoopConfig {
     /// Epochs to train (the total, counting those before a resume). Default 100.
     pub epochs: u32,
-    /// Images per optimiser step. Default 2 (the paper).
+    /// Images per optimiser step, `1..=`[`MAX_BATCH`]. Default 2 (the paper).
     pub batch: usize,
     /// Seed of the initial weights, the data order and the augmentation. Default 0.
     pub seed: u64,
@@ -394,6 +394,10 @@ impl Default for ValidationConfig {
 fn default_augment() -> AugmentConfig {
     AugmentConfig::default()
 }
+
+/// The largest `train.batch`: a batch beyond it is a typo, not a run (each image of a
+/// batch is held decoded and as activations at once).
+pub const MAX_BATCH: usize = 4096;
 
 /// Names of the model presets accepted by `[model] preset = ...`.
 pub const MODEL_PRESETS: [&str; 5] = [
@@ -591,7 +595,9 @@ impl TrainConfig {
         toml::to_string(self).map_err(|e| format!("cannot write the config as TOML: {e}"))
     }
 
-    /// Checks every value; errors name the file and field.
+    /// Checks every value; errors name the file and field. Besides each part's own
+    /// checks: `train.batch` in `1..=`[`MAX_BATCH`], `augment.max_rotation_deg` in
+    /// `[0, 180]` (a rotation of more than half a turn is one of less).
     pub fn validate(&self, origin: &Path) -> Result<(), ConfigError> {
         let invalid = |field: &str, message: String| ConfigError::Invalid {
             path: origin.to_path_buf(),
@@ -633,8 +639,11 @@ impl TrainConfig {
         if t.epochs == 0 {
             return Err(invalid("train.epochs", "must be at least 1".into()));
         }
-        if t.batch == 0 {
-            return Err(invalid("train.batch", "must be at least 1".into()));
+        if t.batch == 0 || t.batch > MAX_BATCH {
+            return Err(invalid(
+                "train.batch",
+                format!("must be in 1..={MAX_BATCH}, got {}", t.batch),
+            ));
         }
         if t.device.trim().is_empty() {
             return Err(invalid(
@@ -643,6 +652,13 @@ impl TrainConfig {
             ));
         }
         self.augment.validate().map_err(|m| invalid("augment", m))?;
+        let rot = self.augment.max_rotation_deg;
+        if rot > 180.0 {
+            return Err(invalid(
+                "augment.max_rotation_deg",
+                format!("must be in [0, 180] degrees, got {rot}"),
+            ));
+        }
         self.loss
             .validate()
             .map_err(|e| invalid("loss", e.to_string()))?;
@@ -773,6 +789,15 @@ mod tests {
     fn bad_values_name_the_field() {
         let cases = [
             ("[train]\nbatch = 0\n", "train.batch"),
+            ("[train]\nbatch = 1000000000\n", "train.batch"),
+            (
+                "[augment]\nmax_rotation_deg = 1e308\n",
+                "augment.max_rotation_deg",
+            ),
+            (
+                "[augment]\nmax_rotation_deg = 181.0\n",
+                "augment.max_rotation_deg",
+            ),
             ("[train]\nepochs = 0\n", "train.epochs"),
             ("[optim]\nkind = \"sgd\"\nlr = -1.0\n", "optim.lr"),
             (

@@ -440,11 +440,18 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
     let cfg = net.config().clone();
     let size = a.size.unwrap_or(cfg.input.size);
     let c = cfg.input.mode.channels();
+    let model = mtgrasp_onnx::export(&net, &mtgrasp_onnx::ExportOptions::default())?;
+    // refused before any input is allocated when it cannot fit (it would abort instead)
+    let largest_batch = a.batch.iter().copied().max().unwrap_or(1);
+    let estimate =
+        super::bench_profile::memory_estimate(&model, largest_batch, a.train_batch, size)
+            .map_err(|e| anyhow::anyhow!("estimating the memory of the run: {e}"))?;
+    super::bench_profile::check_memory(&estimate, super::bench_profile::memory_limit())
+        .map_err(anyhow::Error::msg)?;
     let dir = tempfile::tempdir().context("temporary folder")?;
     let weights = dir.path().join("net.safetensors");
     net.save(&weights)?;
     let onnx = dir.path().join("net.onnx");
-    let model = mtgrasp_onnx::export(&net, &mtgrasp_onnx::ExportOptions::default())?;
     std::fs::write(&onnx, mtgrasp_onnx::to_bytes(&model)).context("writing the ONNX file")?;
     let flops_per_image = mtgrasp_onnx::conv_flops(&model, 1, size, size)?;
     // burn's rows run on --device: the same weights, read from the file.
@@ -475,11 +482,20 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
     let mut burn_fwd = Vec::new();
     let mut burn_folded_fwd = Vec::new();
     let mut ort_fwd: Vec<Result<Stats, String>> = Vec::new();
-    eprintln!("starting PyTorch (benches/torch_twin.py) ...");
+    // `--python none`: PyTorch is neither started nor mentioned
+    let with_torch = a.python != "none";
+    if with_torch {
+        eprintln!("starting PyTorch (benches/torch_twin.py) ...");
+    }
     let mut twin = TorchTwin::start(&a, &weights, &onnx, size, dir.path());
     let mut torch_fwd_stats: Vec<Result<Stats, String>> = Vec::new();
     for &b in &a.batch {
-        eprintln!("timing {burn}, ONNX Runtime and PyTorch at batch {b}, taking turns ...");
+        let paths = if with_torch {
+            format!("{burn}, ONNX Runtime and PyTorch")
+        } else {
+            format!("{burn} and ONNX Runtime")
+        };
+        eprintln!("timing {paths} at batch {b}, taking turns ...");
         let values = bench_values(b * c * size * size);
         let x: Tensor<4> = Tensor::from_data(
             burn::tensor::TensorData::new(values.clone(), [b, c, size, size]),
@@ -538,10 +554,15 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
         .ok()
         .and_then(|v| Stats::from_json(&v["train_step_ms"]));
 
+    let torch_rate = if with_torch {
+        let g = torch_gflops.map_or("n/a".to_string(), |g| format!("{g:.1} GFLOP/s"));
+        format!(", PyTorch (CPU) {g}")
+    } else {
+        String::new()
+    };
     println!(
-        "conv FLOPs per image: {:.2} GFLOP; SGEMM rate: {burn} {burn_gflops:.1} GFLOP/s, PyTorch (CPU) {}; GEMM floor at {gemm_rate:.1} GFLOP/s",
+        "conv FLOPs per image: {:.2} GFLOP; SGEMM rate: {burn} {burn_gflops:.1} GFLOP/s{torch_rate}; GEMM floor at {gemm_rate:.1} GFLOP/s",
         flops_per_image / 1e9,
-        torch_gflops.map_or("n/a".to_string(), |g| format!("{g:.1} GFLOP/s"))
     );
     println!();
     println!(
@@ -581,13 +602,15 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
             floor,
         );
         row("forward, ONNX Runtime", b, ort_fwd[i].clone(), t, floor);
-        row(
-            "forward, PyTorch eager",
-            b,
-            torch_fwd_stats[i].clone(),
-            t,
-            floor,
-        );
+        if with_torch {
+            row(
+                "forward, PyTorch eager",
+                b,
+                torch_fwd_stats[i].clone(),
+                t,
+                floor,
+            );
+        }
     }
     if let Some(bt) = burn_train {
         let tb = a.train_batch;
@@ -598,19 +621,21 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
             torch_train,
             None,
         );
-        row(
-            "training step, PyTorch eager (Adam)",
-            tb,
-            torch_train.ok_or_else(|| {
-                torch
-                    .as_ref()
-                    .err()
-                    .cloned()
-                    .unwrap_or_else(|| "no timing".into())
-            }),
-            torch_train,
-            None,
-        );
+        if with_torch {
+            row(
+                "training step, PyTorch eager (Adam)",
+                tb,
+                torch_train.ok_or_else(|| {
+                    torch
+                        .as_ref()
+                        .err()
+                        .cloned()
+                        .unwrap_or_else(|| "no timing".into())
+                }),
+                torch_train,
+                None,
+            );
+        }
     }
     if let Ok(v) = &torch
         && let Some(chk) = v.get("onnx_check").filter(|c| !c.is_null())
@@ -705,7 +730,9 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
             100.0 * d.as_secs_f64() / total
         );
     }
-    if let Err(e) = &torch {
+    if let Err(e) = &torch
+        && with_torch
+    {
         eprintln!("note: {e}");
     }
     Ok(ExitCode::SUCCESS)
