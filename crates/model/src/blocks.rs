@@ -67,7 +67,7 @@ impl ConvBnLeaky {
     /// - `x`: `[batch, c_in, h, w]`
     /// - output: `[batch, c_out, h / stride, w / stride]` (for even `h`, `w`)
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let y = self.conv.forward(x);
+        let y = crate::gemm_conv::conv2d_forward(&self.conv, x);
         let y = match &self.bn {
             Some(bn) => bn.forward(y),
             None => y,
@@ -241,7 +241,7 @@ impl PredictionHead {
     /// - output: `[batch, anchors * values, h, w]`, anchor-major (anchor `a`'s values are
     ///   channels `a * values .. (a + 1) * values`)
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        self.output.forward(self.feature.forward(x))
+        crate::gemm_conv::conv2d_forward(&self.output, self.feature.forward(x))
     }
 }
 

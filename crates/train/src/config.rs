@@ -320,6 +320,16 @@ pub struct LoopConfig {
     /// Draw a progress bar on the terminal. Default true (the CLI turns it off when the
     /// output is not a terminal).
     pub progress: bool,
+    /// Start from this weights file instead of a random initialisation (fine-tuning a
+    /// pre-trained network): its stored model configuration must equal `[model]`; the
+    /// optimiser, schedule and epochs start afresh. Default none. A resumed run continues
+    /// from its own checkpoint and must name the same file.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub init: Option<PathBuf>,
+    /// The convolutions of the training step: `"burn"` (burn's, the reference; default)
+    /// or `"gemm"` (written as matrix products, `mtgrasp_model::gemm_conv`; the same
+    /// function and gradients to 1e-4, a speed choice only).
+    pub conv: mtgrasp_model::gemm_conv::TrainingConv,
 }
 
 impl Default for LoopConfig {
@@ -335,6 +345,8 @@ impl Default for LoopConfig {
             prefetch: 2,
             cache_images: true,
             progress: true,
+            init: None,
+            conv: Default::default(),
         }
     }
 }
@@ -668,13 +680,23 @@ impl TrainConfig {
         Ok(())
     }
 
-    /// Checks that the data folder exists (an error naming the path otherwise).
+    /// Checks that the data folder and the `train.init` weights exist (an error naming the
+    /// path otherwise).
     pub fn check_paths(&self, origin: &Path) -> Result<(), ConfigError> {
         if !self.data.path.is_dir() {
             return Err(ConfigError::Invalid {
                 path: origin.to_path_buf(),
                 field: "data.path".into(),
                 message: format!("{} is not a folder", self.data.path.display()),
+            });
+        }
+        if let Some(w) = &self.train.init
+            && !w.is_file()
+        {
+            return Err(ConfigError::Invalid {
+                path: origin.to_path_buf(),
+                field: "train.init".into(),
+                message: format!("{} is not a weights file", w.display()),
             });
         }
         Ok(())

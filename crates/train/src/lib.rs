@@ -75,6 +75,7 @@ pub mod param_ids;
 pub mod pipeline;
 pub mod schedule;
 pub mod seeds;
+pub mod step_profile;
 pub mod step_timing;
 pub mod synthetic;
 pub mod trainer;

@@ -391,7 +391,8 @@ fn fresh_state(cfg: &TrainConfig, data: &SplitData) -> RunState {
 }
 
 /// The network, optimiser and state to start from: the `last` checkpoint when resuming
-/// (after [`check_resumable`]), else a freshly initialised network seeded from the run.
+/// (after [`check_resumable`]), else the `train.init` weights or a freshly initialised
+/// network seeded from the run.
 fn start_or_resume(
     cfg: &TrainConfig,
     data: &SplitData,
@@ -408,7 +409,10 @@ fn start_or_resume(
         Ok((r.net, r.optimizer, r.state))
     } else {
         device.seed(derive_seed(Stream::Init, cfg.train.seed, 0, 0));
-        let net = MultiTaskNet::new(&cfg.model, device)?;
+        let net = match &cfg.train.init {
+            Some(path) => MultiTaskNet::load_expecting(path, &cfg.model, device)?,
+            None => MultiTaskNet::new(&cfg.model, device)?,
+        };
         // Ids from the parameters' places, not burn's random draw: the optimiser state is
         // keyed by them, so identical runs write identical checkpoints.
         let net = crate::param_ids::ParamIds::stable(&net)
@@ -693,6 +697,7 @@ pub fn train(
         }
     }
     let device = device_from_name(&cfg.train.device)?.autodiff();
+    mtgrasp_model::gemm_conv::set_training_conv(cfg.train.conv);
     let (net, optim, state) = start_or_resume(cfg, &data, &device, opts.resume)?;
     write_run_files(cfg, &data)?;
 

@@ -317,3 +317,59 @@ fn checkpoints_are_byte_reproducible() {
         );
     }
 }
+
+fn distance(a: &Path, b: &Path) -> f64 {
+    read_weights(a)
+        .iter()
+        .zip(&read_weights(b))
+        .flat_map(|((_, x), (_, y))| x.iter().zip(y).map(|(p, q)| f64::from(p - q).powi(2)))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// `train.init` starts from a weights file: the fine-tuned run ends nearer the weights it
+/// started from than a run from scratch with the same seed does (which, without the
+/// init, it would equal byte for byte); weights of another model configuration are
+/// refused naming the difference, and a missing file is refused before any work.
+#[test]
+fn a_run_starts_from_init_weights_and_refuses_other_models() {
+    let root = tempfile::tempdir().unwrap();
+    let d = data(root.path(), false);
+    let (pre, fine, scratch) = (
+        root.path().join("pre"),
+        root.path().join("fine"),
+        root.path().join("scratch"),
+    );
+    let mut pre_cfg = config(&d, &pre, 2);
+    pre_cfg.train.seed = 3;
+    {
+        let _g = INIT.lock().unwrap();
+        run(&pre_cfg, quiet()).unwrap();
+    }
+    let mut fine_cfg = config(&d, &fine, 1);
+    fine_cfg.train.init = Some(last_weights(&pre));
+    {
+        let _g = INIT.lock().unwrap();
+        run(&fine_cfg, quiet()).unwrap();
+        run(&config(&d, &scratch, 1), quiet()).unwrap();
+    }
+    let from_init = distance(&last_weights(&fine), &last_weights(&pre));
+    let from_scratch = distance(&last_weights(&scratch), &last_weights(&pre));
+    assert!(
+        from_init < 0.5 * from_scratch,
+        "fine-tuned {from_init} vs scratch {from_scratch} from the initial weights"
+    );
+
+    let mut other = config(&d, &root.path().join("other"), 1);
+    other.model = ModelConfig::tiny_cornell(64, InputMode::Rgd);
+    other.train.init = Some(last_weights(&pre));
+    let e = run_error(&other, quiet());
+    assert!(e.contains("another model configuration"), "{e}");
+    assert!(e.contains("input.mode"), "{e}");
+
+    let mut missing = config(&d, &root.path().join("missing"), 1);
+    missing.train.init = Some(root.path().join("nope.safetensors"));
+    let e = run_error(&missing, quiet());
+    assert!(e.contains("nope.safetensors"), "{e}");
+    assert!(!root.path().join("missing").join("checkpoints").exists());
+}

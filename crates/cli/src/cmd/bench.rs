@@ -8,6 +8,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use mtgrasp_infer::weights::resolve_weights;
 use mtgrasp_infer::{Backend, Predictor};
+use mtgrasp_model::gemm_conv::{TrainingConv, set_training_conv};
 use mtgrasp_model::{Device, InputMode, ModelConfig, MultiTaskNet, Tensor};
 use mtgrasp_scene::{ConfidentView, PostprocessConfig, Target};
 use mtgrasp_train::step_timing::bench_values;
@@ -535,20 +536,32 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
     let torch_gflops = torch.as_ref().ok().and_then(|v| v["sgemm_gflops"].as_f64());
     let gemm_rate = burn_gflops.max(torch_gflops.unwrap_or(0.0));
 
-    let burn_train = if a.train_batch > 0 {
-        eprintln!("timing a {burn} training step ...");
-        let times = mtgrasp_train::step_timing::time_train_steps(
-            &device,
-            &cfg,
-            a.train_batch,
-            size,
-            1.min(a.warmup),
-            a.runs.min(5),
-        )?;
-        Some(Stats::of(&times))
-    } else {
-        None
-    };
+    // burn's training step with burn's convolutions, then with the GEMM ones
+    // (mtgrasp_model::gemm_conv).
+    let convs = [
+        (TrainingConv::Burn, format!("training step, {burn} (Adam)")),
+        (
+            TrainingConv::Gemm,
+            format!("training step, {burn}, GEMM convolutions (Adam)"),
+        ),
+    ];
+    let mut burn_train = Vec::new();
+    if a.train_batch > 0 {
+        for (conv, label) in &convs {
+            eprintln!("timing a {burn} training step ({conv:?} convolutions) ...");
+            set_training_conv(*conv);
+            let times = mtgrasp_train::step_timing::time_train_steps(
+                &device,
+                &cfg,
+                a.train_batch,
+                size,
+                1.min(a.warmup),
+                a.runs.min(5),
+            );
+            set_training_conv(TrainingConv::Burn);
+            burn_train.push((label.clone(), Stats::of(&times?)));
+        }
+    }
     let torch_train = torch
         .as_ref()
         .ok()
@@ -612,15 +625,11 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
             );
         }
     }
-    if let Some(bt) = burn_train {
+    if !burn_train.is_empty() {
         let tb = a.train_batch;
-        row(
-            &format!("training step, {burn} (Adam)"),
-            tb,
-            Ok(bt),
-            torch_train,
-            None,
-        );
+        for (label, bt) in &burn_train {
+            row(label, tb, Ok(*bt), torch_train, None);
+        }
         if with_torch {
             row(
                 "training step, PyTorch eager (Adam)",
@@ -729,6 +738,30 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
             calls / a.runs,
             100.0 * d.as_secs_f64() / total
         );
+    }
+    // Where burn's training step goes: its phases, and every layer kind forward and
+    // backward (mtgrasp_train::step_profile).
+    if a.train_batch > 0 {
+        let steps = a.runs.min(3);
+        for (conv, label) in &convs {
+            eprintln!("profiling a {burn} training step ({conv:?} convolutions) ...");
+            set_training_conv(*conv);
+            let p = mtgrasp_train::step_profile::profile_train_step(
+                &device,
+                &cfg,
+                a.train_batch,
+                size,
+                1.min(a.warmup),
+                steps,
+            );
+            set_training_conv(TrainingConv::Burn);
+            let p = p?;
+            println!(
+                "\n{label}, batch {}, phase by phase and layer by layer (mean of {steps} steps):",
+                a.train_batch
+            );
+            print!("{}", p.markdown());
+        }
     }
     if let Err(e) = &torch
         && with_torch

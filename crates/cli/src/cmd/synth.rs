@@ -41,6 +41,14 @@ pub struct SynthArgs {
     /// fits under it (apple, pen, mouse, ...) in the list. Default: all 31 classes.
     #[arg(long, value_name = "NAMES")]
     pub classes: Option<String>,
+    /// Draw the piles as `sim-bench` draws them, so that a network learns the task's
+    /// distribution: its ten classes (the demo's eight and the flat covers notebook and
+    /// towel), grasp labels for the robot's 75 mm gripper (4 mm clearance, checked at its
+    /// descent depth) and its 320 grasp candidates per object
+    /// (`mtgrasp_sim::bench::BenchConfig::new`). Kind, objects, size and attempts still
+    /// come from their flags.
+    #[arg(long, conflicts_with_all = ["classes", "max_opening", "jaw"])]
+    pub bench_piles: bool,
     /// Image size `WxH`; the RealSense-like intrinsics scale with it.
     #[arg(long, default_value = "640x480", value_parser = parse_size)]
     pub size: (u32, u32),
@@ -120,16 +128,25 @@ pub fn run(a: SynthArgs) -> anyhow::Result<ExitCode> {
         }
         None => None,
     };
-    let mut pile = PileConfig {
-        kind,
-        objects: a.objects,
-        max_attempts: a.attempts,
-        classes,
-        ..PileConfig::default()
+    let mut pile = if a.bench_piles {
+        let mut p = mtgrasp_sim::bench::BenchConfig::new(a.size.0, a.size.1)?.pile;
+        p.kind = kind;
+        p.objects = a.objects;
+        p.max_attempts = a.attempts;
+        p
+    } else {
+        let mut p = PileConfig {
+            kind,
+            objects: a.objects,
+            max_attempts: a.attempts,
+            classes,
+            ..PileConfig::default()
+        };
+        p.grasps.gripper.max_opening = a.max_opening;
+        p.grasps.gripper.jaw_size = a.jaw;
+        p
     };
     pile.camera.intrinsics = Intrinsics::realsense_d435(a.size.0, a.size.1);
-    pile.grasps.gripper.max_opening = a.max_opening;
-    pile.grasps.gripper.jaw_size = a.jaw;
     pile.grasps.negatives_per_object = a.negatives.unwrap_or(match format {
         DatasetFormat::Vmrd => 0,
         DatasetFormat::Cornell => 4,
@@ -231,7 +248,7 @@ mod tests {
         assert!(parse_kind("invisible").is_ok());
     }
 
-    fn args(line: &[&str]) -> SynthArgs {
+    fn try_args(line: &[&str]) -> Result<SynthArgs, clap::Error> {
         #[derive(clap::Parser)]
         struct Cli {
             #[command(flatten)]
@@ -239,7 +256,11 @@ mod tests {
         }
         let mut full = vec!["synth"];
         full.extend_from_slice(line);
-        <Cli as clap::Parser>::try_parse_from(full).unwrap().synth
+        <Cli as clap::Parser>::try_parse_from(full).map(|c| c.synth)
+    }
+
+    fn args(line: &[&str]) -> SynthArgs {
+        try_args(line).unwrap()
     }
 
     #[test]
@@ -285,5 +306,49 @@ mod tests {
         let other = dir.path().join("e");
         *line.iter_mut().find(|s| **s == out_arg).unwrap() = other.to_str().unwrap();
         assert_eq!(run(args(&line)).unwrap(), ExitCode::SUCCESS);
+    }
+
+    /// `--bench-piles` draws sim-bench's piles: only its ten classes, grasps no wider
+    /// than its robot's 75 mm gripper opens (minus the clearance), and it refuses
+    /// --classes beside it.
+    #[test]
+    fn bench_piles_are_the_benchs_classes_and_gripper() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("d");
+        let out_arg = out.to_str().unwrap();
+        let line = [
+            "vmrd",
+            "--scenes",
+            "6",
+            "--size",
+            "160x120",
+            "--bench-piles",
+            "--quiet",
+            "--out",
+            out_arg,
+        ];
+        assert_eq!(run(args(&line)).unwrap(), ExitCode::SUCCESS);
+        let ds = mtgrasp_data::Dataset::load(&out).unwrap();
+        let bench = mtgrasp_sim::bench::DEFAULT_CLASSES;
+        let mut objects = 0;
+        for s in &ds.samples {
+            for o in &s.objects {
+                assert!(bench.contains(&ds.classes[o.class].as_str()));
+                objects += 1;
+            }
+        }
+        assert!(objects > 6);
+        let cfg = mtgrasp_sim::bench::BenchConfig::new(160, 120).unwrap();
+        assert_eq!(cfg.pile.grasps.gripper.max_opening, 0.075);
+        let synth_json = std::fs::read_to_string(out.join("synth.json")).unwrap();
+        assert!(synth_json.contains("0.075"), "{synth_json}");
+
+        let mut line = line.to_vec();
+        line.extend(["--classes", "apple,towel"]);
+        let e = try_args(&line).err().unwrap().to_string();
+        assert!(
+            e.contains("--bench-piles") || e.contains("--classes"),
+            "{e}"
+        );
     }
 }

@@ -29,6 +29,10 @@ pub struct Overrides {
     /// wgpu:N, wgpu:cpu (README, section GPU) (overrides `train.device`).
     #[arg(long)]
     pub device: Option<String>,
+    /// Start from these weights (a pre-trained network of the same model configuration)
+    /// instead of a random initialisation (overrides `train.init`).
+    #[arg(long, value_name = "WEIGHTS")]
+    pub init: Option<PathBuf>,
     /// No progress bar and no per-epoch lines.
     #[arg(long)]
     pub quiet: bool,
@@ -103,6 +107,9 @@ fn load_config(path: &Path, o: &Overrides) -> anyhow::Result<TrainConfig> {
     }
     if o.quiet {
         cfg.train.progress = false;
+    }
+    if let Some(w) = &o.init {
+        cfg.train.init = Some(w.clone());
     }
     cfg.validate(path)?;
     Ok(cfg)
