@@ -1,8 +1,14 @@
-//! The process's memory after a burst of large partial bodies: several connections each
-//! send 20 MiB of a declared 30 MiB body, the server buffers them, the clients go away,
-//! and the resident memory (`VmRSS` in /proc/self/status; the server runs in this test's
-//! process, alone in this test binary so that no other test moves it) comes back to
-//! within 32 MiB of where it started, within 3 s. The burst itself is 120 MiB.
+//! The process's memory after a burst of large partial bodies: after one large request
+//! read whole, several connections each send 20 MiB of a declared 30 MiB body, the server
+//! buffers them, the clients go away, and the resident memory (`VmRSS` in
+//! /proc/self/status; the server runs in this test's process, alone in this test binary so
+//! that no other test moves it) comes back to within 32 MiB of where it started, within
+//! 3 s. The burst itself is 120 MiB.
+//!
+//! Measured on the 2-core machine: 23 MiB before, 141 MiB at the peak, 24 MiB 0.1 s after
+//! the clients closed. Bodies read as before (axum's `to_bytes` over hyper's chunks) kept
+//! 137 MiB of a 176 MiB peak; bodies read into heap buffers of their declared length kept
+//! 104 MiB of 137 MiB once the large request had raised glibc's mmap threshold.
 
 mod common;
 use common::*;
@@ -38,6 +44,15 @@ fn memory_goes_back_after_a_burst_of_large_partial_bodies() {
     let (server, c) = serve_tiny(dir.path(), limits);
     let addr = server.addr();
     assert_eq!(c.get("/healthz").unwrap().status, 200);
+    // A large request read whole first (as a robot's frames are): after it, glibc serves
+    // allocations of that size from its heap instead of mapping them (its mmap threshold
+    // rises to the largest block freed), which is where freed pages stay resident.
+    let mut whole = vec![b' '; 31 << 20];
+    whole[0] = b'[';
+    *whole.last_mut().unwrap() = b']';
+    let r = c.post("/v1/pose", "application/json", &whole).unwrap();
+    assert_eq!(r.status, 400, "{}", String::from_utf8_lossy(&r.body));
+    drop(whole);
     const CONNECTIONS: usize = 6;
     const SENT_MIB: usize = 20;
     let chunk = Arc::new(vec![b' '; MIB as usize]);
