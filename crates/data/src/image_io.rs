@@ -303,37 +303,42 @@ pub fn check_complete(bytes: &[u8]) -> Result<(), String> {
 
 /// The walk of a JPEG's markers and baseline scans behind [`check_complete`].
 mod jpeg_scan {
-    /// A canonical Huffman table (JPEG F.2.2.3): per code length, the largest code, and
-    /// where its symbols start.
-    #[derive(Clone)]
+    /// A canonical Huffman table (JPEG F.2.2.3): per code length (1 to 16 bits), the
+    /// length's smallest and largest code (none: `max < 0`) and where its symbols start.
     struct Huffman {
-        max_code: [i32; 17],
-        val_ptr: [i32; 17],
-        min_code: [i32; 17],
+        lengths: [Length; 16],
         values: Vec<u8>,
+    }
+
+    #[derive(Clone, Copy)]
+    struct Length {
+        min: i32,
+        max: i32,
+        first: i32,
     }
 
     impl Huffman {
         fn new(counts: &[u8; 16], values: Vec<u8>) -> Self {
-            let (mut max_code, mut val_ptr, mut min_code) = ([-1; 17], [0; 17], [0; 17]);
+            let mut lengths = [Length {
+                min: 0,
+                max: -1,
+                first: 0,
+            }; 16];
             let (mut code, mut k) = (0i32, 0i32);
-            for len in 1..=16 {
-                let n = i32::from(counts[len - 1]);
+            for (l, &n) in lengths.iter_mut().zip(counts) {
+                let n = i32::from(n);
                 if n > 0 {
-                    val_ptr[len] = k;
-                    min_code[len] = code;
+                    *l = Length {
+                        min: code,
+                        max: code + n - 1,
+                        first: k,
+                    };
                     code += n;
                     k += n;
-                    max_code[len] = code - 1;
                 }
                 code <<= 1;
             }
-            Self {
-                max_code,
-                val_ptr,
-                min_code,
-                values,
-            }
+            Self { lengths, values }
         }
     }
 
@@ -381,10 +386,10 @@ mod jpeg_scan {
 
         fn decode(&mut self, t: &Huffman) -> Result<u8, Stop> {
             let mut code = 0i32;
-            for len in 1..=16 {
+            for l in &t.lengths {
                 code = (code << 1) | i32::from(self.bit()?);
-                if code <= t.max_code[len] {
-                    let i = t.val_ptr[len] + code - t.min_code[len];
+                if code <= l.max {
+                    let i = l.first + code - l.min;
                     return t
                         .values
                         .get(i as usize)
