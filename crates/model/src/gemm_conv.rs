@@ -17,7 +17,7 @@
 
 use crate::Tensor;
 use burn::nn::conv::Conv2d;
-use std::sync::atomic::{AtomicU8, Ordering};
+use std::cell::Cell;
 
 /// Which convolution the blocks use while training (weights that require gradients).
 /// Written `"burn"` / `"gemm"` in a training configuration (`train.conv`).
@@ -31,25 +31,20 @@ pub enum TrainingConv {
     Gemm,
 }
 
-static TRAINING_CONV: AtomicU8 = AtomicU8::new(0);
-
-/// Sets the convolution used while training, for the whole process.
-pub fn set_training_conv(c: TrainingConv) {
-    TRAINING_CONV.store(
-        match c {
-            TrainingConv::Burn => 0,
-            TrainingConv::Gemm => 1,
-        },
-        Ordering::Relaxed,
-    );
+thread_local! {
+    static TRAINING_CONV: Cell<TrainingConv> = const { Cell::new(TrainingConv::Burn) };
 }
 
-/// The convolution used while training (default [`TrainingConv::Burn`]).
+/// Sets the convolution used while training on this thread (a training run sets it from
+/// `train.conv` on the thread that runs the network; threads beside it, such as the tests
+/// running in parallel, keep their own).
+pub fn set_training_conv(c: TrainingConv) {
+    TRAINING_CONV.with(|t| t.set(c));
+}
+
+/// The convolution used while training on this thread (default [`TrainingConv::Burn`]).
 pub fn training_conv() -> TrainingConv {
-    match TRAINING_CONV.load(Ordering::Relaxed) {
-        1 => TrainingConv::Gemm,
-        _ => TrainingConv::Burn,
-    }
+    TRAINING_CONV.with(Cell::get)
 }
 
 /// Whether [`conv2d_gemm`] computes `conv`: square kernel, stride 1, no dilation, one
@@ -264,5 +259,75 @@ mod tests {
         );
         assert_eq!(same, 0.0);
         assert_eq!(training_conv(), TrainingConv::Burn);
+    }
+}
+
+#[cfg(test)]
+mod network_tests {
+    use super::*;
+    use crate::{Device, ModelConfig, MultiTaskNet};
+    use burn::module::Module;
+    use burn::tensor::TensorData;
+
+    /// A whole network's parameter gradients agree between the two paths.
+    #[test]
+    fn a_networks_gradients_agree() {
+        let device = Device::flex().autodiff();
+        let cfg = ModelConfig::tiny_cornell(64, crate::InputMode::Rgb);
+        device.seed(3);
+        let net = MultiTaskNet::new(&cfg, &device).unwrap();
+        let x = || {
+            Tensor::<4>::from_data(
+                TensorData::new(
+                    (0..2 * 3 * 64 * 64)
+                        .map(|i| ((i * 7919) % 1000) as f32 / 1000.0)
+                        .collect::<Vec<_>>(),
+                    [2, 3, 64, 64],
+                ),
+                &device,
+            )
+        };
+        let grads = |choice: TrainingConv| {
+            set_training_conv(choice);
+            let out = net.forward(x()).unwrap();
+            let loss = out
+                .gd
+                .iter()
+                .map(|o| o.clone().powi_scalar(2).mean())
+                .reduce(|a, b| a + b)
+                .unwrap();
+            set_training_conv(TrainingConv::Burn);
+            let g = loss.backward();
+            let mut v = Vec::new();
+            net.visit(&mut Collect {
+                grads: &g,
+                out: &mut v,
+            });
+            v
+        };
+        let a = grads(TrainingConv::Burn);
+        let b = grads(TrainingConv::Gemm);
+        assert_eq!(a.len(), b.len());
+        let mut worst = 0.0f32;
+        for (ga, gb) in a.iter().zip(&b) {
+            let scale = ga.iter().fold(1e-12f32, |m, x| m.max(x.abs()));
+            for (p, q) in ga.iter().zip(gb) {
+                worst = worst.max((p - q).abs() / scale);
+            }
+        }
+        eprintln!("worst relative gradient difference {worst}");
+        assert!(worst < 1e-3, "{worst}");
+    }
+
+    struct Collect<'a> {
+        grads: &'a burn::tensor::Gradients,
+        out: &'a mut Vec<Vec<f32>>,
+    }
+    impl burn::module::ModuleVisitor for Collect<'_> {
+        fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+            if let Some(g) = param.val().grad(self.grads) {
+                self.out.push(g.to_data().try_to_vec::<f32>().unwrap());
+            }
+        }
     }
 }
