@@ -60,6 +60,13 @@ fn request_schema(binary: bool) -> Value {
     } else {
         json!({"type": "array", "items": num(), "minItems": 4, "maxItems": 4})
     };
+    let depth_range = if binary {
+        json!({"type": "string", "minLength": 1, "description": "JSON text [min, max], metres"})
+    } else {
+        json!({"type": "array", "items": {"type": "number", "minimum": 0.001, "maximum": 100},
+            "minItems": 2, "maxItems": 2,
+            "description": "the depth sensor's range [min, max] in metres, default [0.05, 10]: a grasp whose depth lies outside gets a pose_error"})
+    };
     // A JSON field may be null (taken as absent); a multipart part is text or a file,
     // never null: leave it out instead.
     let opt = |v: Value| if binary { v } else { nullable(v) };
@@ -79,6 +86,7 @@ fn request_schema(binary: bool) -> Value {
         "depth_offset_m": opt(json!({"type": "number", "minimum": -10, "maximum": 10})),
         "gripper_width_mm": opt(json!({"type": "number", "minimum": 0, "exclusiveMinimum": true})),
         "image_id": opt(json!({"type": "string", "maxLength": 256})),
+        "depth_range_m": opt(depth_range),
     });
     if !binary {
         props["intrinsics"] = nullable(object(
@@ -104,6 +112,7 @@ fn pose_request_schema(corners: &Value) -> Value {
         "intrinsics",
         "camera_to_robot",
         "depth_offset_m",
+        "depth_range_m",
         "gripper_width_mm",
     ] {
         let mut v = detect["properties"][k].clone();
