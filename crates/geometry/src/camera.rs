@@ -86,6 +86,16 @@ pub struct OutOfBounds {
     pub message: String,
 }
 
+/// A number as a message shows it: plain when of an everyday size, else in scientific
+/// notation (`1e308`, not three hundred digits).
+fn shown(x: f64) -> String {
+    if x == 0.0 || (1e-3..1e6).contains(&x.abs()) {
+        x.to_string()
+    } else {
+        format!("{x:e}")
+    }
+}
+
 impl OutOfBounds {
     fn new(field: &'static str, message: impl Into<String>) -> Self {
         Self {
@@ -150,10 +160,12 @@ impl Intrinsics {
                 return Err(OutOfBounds::new(
                     field,
                     format!(
-                        "{field} = {f} px is not a real camera's focal length for a \
+                        "{field} = {} px is not a real camera's focal length for a \
                         {width}x{height} image: it must be within [{lo}, {hi}] px \
                         ({} to {} times the larger side)",
-                        FOCAL_PER_SIDE.0, FOCAL_PER_SIDE.1
+                        shown(f),
+                        FOCAL_PER_SIDE.0,
+                        FOCAL_PER_SIDE.1
                     ),
                 ));
             }
@@ -168,9 +180,10 @@ impl Intrinsics {
                 return Err(OutOfBounds::new(
                     field,
                     format!(
-                        "{field} = {c} px puts the principal point too far outside the \
+                        "{field} = {} px puts the principal point too far outside the \
                         {width}x{height} image: it must be within [{lo}, {hi}] px (the image \
-                        and a margin of {PRINCIPAL_POINT_MARGIN} times its size)"
+                        and a margin of {PRINCIPAL_POINT_MARGIN} times its size)",
+                        shown(c)
                     ),
                 ));
             }
@@ -285,8 +298,10 @@ pub fn check_depth_range(min: f64, max: f64) -> Result<(), OutOfBounds> {
         return Err(OutOfBounds::new(
             "depth_range_m",
             format!(
-                "the sensor's depth range [{min}, {max}] m must satisfy \
-                {MIN_DEPTH_LIMIT_M} <= min < max <= {MAX_DEPTH_LIMIT_M}"
+                "the sensor's depth range [{}, {}] m must satisfy \
+                {MIN_DEPTH_LIMIT_M} <= min < max <= {MAX_DEPTH_LIMIT_M}",
+                shown(min),
+                shown(max)
             ),
         ));
     }
@@ -404,7 +419,8 @@ fn check_rect_in_image(rect: &GraspRect, width: usize, height: usize) -> Result<
             "grasps",
             format!(
                 "the grasp's centre ({}, {}) lies outside the {width}x{height} image",
-                rect.cx, rect.cy
+                shown(rect.cx),
+                shown(rect.cy)
             ),
         ));
     }
@@ -415,7 +431,8 @@ fn check_rect_in_image(rect: &GraspRect, width: usize, height: usize) -> Result<
             format!(
                 "the grasp is {} x {} px, larger than the {width}x{height} image's diagonal \
                 ({diagonal:.1} px)",
-                rect.width, rect.height
+                shown(rect.width),
+                shown(rect.height)
             ),
         ));
     }
@@ -549,9 +566,13 @@ pub fn grasp_pose(
         return Err(OutOfBounds::new(
             "depth",
             format!(
-                "the depth under the grasp at ({:.1}, {:.1}) is {surface} m, outside the \
+                "the depth under the grasp at ({:.1}, {:.1}) is {} m, outside the \
                 sensor's range [{}, {}] m (depth_range_m)",
-                rect.cx, rect.cy, cfg.min_depth_m, cfg.max_depth_m
+                rect.cx,
+                rect.cy,
+                shown(surface),
+                cfg.min_depth_m,
+                cfg.max_depth_m
             ),
         )
         .into());

@@ -666,9 +666,14 @@ impl TrainConfig {
         self.augment.validate().map_err(|m| invalid("augment", m))?;
         let rot = self.augment.max_rotation_deg;
         if rot > 180.0 {
+            let shown = if rot < 1e6 {
+                rot.to_string()
+            } else {
+                format!("{rot:e}")
+            };
             return Err(invalid(
                 "augment.max_rotation_deg",
-                format!("must be in [0, 180] degrees, got {rot}"),
+                format!("must be in [0, 180] degrees, got {shown}"),
             ));
         }
         self.loss
