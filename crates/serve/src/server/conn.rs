@@ -21,8 +21,10 @@ use crate::metrics::{self, Metrics};
 use axum::Router;
 use axum::body::{Body, Bytes};
 use axum::http::{HeaderValue, StatusCode, header};
+use axum::response::Response;
 use hyper::body::Incoming;
 use hyper_util::rt::TokioIo;
+use std::convert::Infallible;
 use std::future::{Future, poll_fn};
 use std::io;
 use std::pin::{Pin, pin};
@@ -52,6 +54,9 @@ const LINGER_BYTES: usize = 1 << 20;
 /// Connections past `--max-connections` that are answered 503 at once; past these they
 /// are closed without an answer.
 const OVERFLOW_ANSWERS: usize = 64;
+
+/// The future of one answer (boxed: hyper wants it `Unpin` to hand the socket back).
+type Answer = Pin<Box<dyn Future<Output = Result<Response, Infallible>> + Send>>;
 
 /// What the body layer learns about a request from the head this layer read.
 #[derive(Clone, Debug)]
@@ -497,12 +502,7 @@ async fn connection(
         let app2 = app.clone();
         let svc = hyper::service::service_fn(move |req: hyper::Request<Incoming>| {
             let (app, ctl) = (app2.clone(), ctl.clone());
-            let fut: Pin<
-                Box<
-                    dyn Future<Output = Result<axum::response::Response, std::convert::Infallible>>
-                        + Send,
-                >,
-            > = Box::pin(async move {
+            Box::pin(async move {
                 let mut req = req.map(Body::new);
                 req.extensions_mut().insert(ctl.clone());
                 let mut r = match app.oneshot(req).await {
@@ -514,8 +514,7 @@ async fn connection(
                         .insert(header::CONNECTION, HeaderValue::from_static("close"));
                 }
                 Ok(r)
-            });
-            fut
+            }) as Answer
         });
         let mut conn = hyper::server::conn::http1::Builder::new()
             .half_close(true)
