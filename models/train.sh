@@ -3,11 +3,12 @@
 # models/NAME/ (the card, models/NAME/README.md, is written by hand from the run's numbers).
 #
 #   models/train.sh cornell    [MTGRASP=path/to/mtgrasp] [DATA=path/to/cornell]
-#   models/train.sh vmrd-sim   [MTGRASP=...]
+#   models/train.sh vmrd-sim   [MTGRASP=...]   (two stages: train.toml, then finetune.toml)
 #
 # Runs from the workspace root; writes runs/model-NAME (the training run, resumable: rerun
 # the same command after an interruption) and, for vmrd-sim, runs/synth-vmrd-sim (the
-# simulated piles). The shipped weights are the run's *last* checkpoint (the final epoch),
+# simulated piles), then stage 2's runs/model-vmrd-sim-bench and runs/synth-vmrd-bench.
+# The shipped weights are the run's *last* checkpoint (the final epoch),
 # not the best-scoring one, so that the held-out numbers in the card were not used to
 # choose the weights.
 set -euo pipefail
@@ -27,6 +28,7 @@ case "$name" in
     "$bin" train --config models/cornell/train.toml --data "$data" --out "$run" "${resume[@]}"
     ;;
   vmrd-sim)
+    # Stage 1: the demo's network on 6,000 piles of the demo's eight classes.
     data=runs/synth-vmrd-sim
     synth_resume=()
     [ -f "$data/synth.json" ] && synth_resume=(--resume)
@@ -34,6 +36,20 @@ case "$name" in
       --classes box,banana,apple,cup,screwdriver,tape,bottle,umbrella \
       --scenes 6000 --seed 7 --out "$data" "${synth_resume[@]}"
     "$bin" train --config models/vmrd-sim/train.toml --data "$data" --out "$run" "${resume[@]}"
+    # Stage 2: fine-tuned from stage 1 on 8,000 piles drawn as sim-bench draws them (its
+    # ten classes with the covers, the robot's gripper labels); what models/ ships.
+    stage1="$run/checkpoints/last/model.safetensors"
+    data=runs/synth-vmrd-bench
+    run=runs/model-vmrd-sim-bench
+    [ -f "$run.revision" ] || git rev-parse HEAD > "$run.revision" 2>/dev/null || true
+    synth_resume=()
+    [ -f "$data/synth.json" ] && synth_resume=(--resume)
+    "$bin" synth vmrd --bench-piles --kind mixed --size 320x240 \
+      --scenes 8000 --seed 17 --out "$data" "${synth_resume[@]}"
+    resume=()
+    [ -d "$run/checkpoints/last" ] && resume=(--resume)
+    "$bin" train --config models/vmrd-sim/finetune.toml --data "$data" --out "$run" \
+      --init "$stage1" "${resume[@]}"
     ;;
   *) echo "unknown model $name (cornell or vmrd-sim)" >&2; exit 2 ;;
 esac
