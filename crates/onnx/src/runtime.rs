@@ -9,7 +9,7 @@
 //! ONNX Runtime allows one environment per process: the first [`OrtNetwork`] creates it,
 //! later ones share it. Sessions use graph optimisation level 3 (`ORT_ENABLE_LAYOUT`:
 //! the conv + activation fusions of level 2 and the NCHWc layout), the level measured in
-//! the README.
+//! docs/RESULTS.md (Speed).
 
 use crate::OnnxError;
 use crate::export::{ExportOptions, INPUT_NAME, export, output_names, to_bytes};
