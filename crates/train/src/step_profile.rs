@@ -18,7 +18,7 @@
 //! operations one by one.
 
 use crate::TrainError;
-use crate::step_timing::bench_values;
+use crate::step_timing::{bench_values, surrogate_loss};
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::TensorData;
 use mtgrasp_model::layer_walk::{LayerHook, walk};
@@ -99,7 +99,7 @@ impl StepProfile {
         s += "| layer kind | ops | forward ms | backward ms | backward / forward | share of the layers |\n";
         s += "|---|---|---|---|---|---|\n";
         let mut kinds: Vec<_> = self.layers.iter().collect();
-        kinds.sort_by(|a, b| (b.1.forward + b.1.backward).cmp(&(a.1.forward + a.1.backward)));
+        kinds.sort_by_key(|k| std::cmp::Reverse(k.1.forward + k.1.backward));
         for (k, t) in kinds {
             let (f, b) = (ms(t.forward), ms(t.backward));
             s += &format!(
@@ -202,13 +202,7 @@ pub fn profile_train_step(
         sync(&device)?;
         marks[0] = t.elapsed();
         let t = Instant::now();
-        let loss = out
-            .od
-            .iter()
-            .chain(&out.gd)
-            .map(|o| o.clone().powi_scalar(2).mean())
-            .reduce(|a, b| a + b)
-            .ok_or_else(|| TrainError::Run("the network has no outputs".into()))?;
+        let loss = surrogate_loss(&out)?;
         sync(&device)?;
         marks[1] = t.elapsed();
         let t = Instant::now();

@@ -8,7 +8,7 @@
 use crate::TrainError;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::TensorData;
-use mtgrasp_model::{Device, ModelConfig, MultiTaskNet, Tensor};
+use mtgrasp_model::{Device, HeadOutputs, ModelConfig, MultiTaskNet, Tensor};
 use std::time::{Duration, Instant};
 
 /// The benchmarks' input: `n` values in [0, 1), deterministic (no generator to seed, the
@@ -17,6 +17,17 @@ pub fn bench_values(n: usize) -> Vec<f32> {
     (0..n)
         .map(|i| ((i * 7919) % 1000) as f32 / 1000.0)
         .collect()
+}
+
+/// The benchmarks' loss: the sum over head outputs of the mean squared output (the same
+/// in `benches/torch_twin.py`).
+pub fn surrogate_loss(out: &HeadOutputs) -> Result<Tensor<1>, TrainError> {
+    out.od
+        .iter()
+        .chain(&out.gd)
+        .map(|o| o.clone().powi_scalar(2).mean())
+        .reduce(|a, b| a + b)
+        .ok_or_else(|| TrainError::Run("the network has no outputs".into()))
 }
 
 /// Times `runs` training steps of a fresh network of `cfg` at batch `batch` and input side
@@ -44,14 +55,7 @@ pub fn time_train_steps(
             TensorData::new(values.clone(), [batch, c, size, size]),
             &device,
         );
-        let out = net.forward(x)?;
-        let loss = out
-            .od
-            .iter()
-            .chain(&out.gd)
-            .map(|o| o.clone().powi_scalar(2).mean())
-            .reduce(|a, b| a + b)
-            .ok_or_else(|| TrainError::Run("the network has no outputs".into()))?;
+        let loss = surrogate_loss(&net.forward(x)?)?;
         let grads = GradientsParams::from_grads(loss.backward(), &net);
         net = optim.step(1e-3, net, grads);
         device
