@@ -1150,6 +1150,45 @@ mod tests {
         assert_eq!(n.data, vec![-1.0, 1.0, 0.0, 0.0]);
     }
 
+    /// The fuzz stage's JPEG seeds, cut at every length and with thousands of single-byte
+    /// changes: the JPEG walk and the decoder answer, never panic (what `fuzz/run-all.sh`
+    /// checks for longer, in a test that needs no fuzzer).
+    #[test]
+    fn damaged_seed_jpegs_never_panic_the_walk() {
+        let seeds = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/corpus/colour_image");
+        let p = Path::new("seed");
+        let mut state: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 33) as usize
+        };
+        let mut n_seeds = 0;
+        for name in [
+            "cornell-crop.jpg",
+            "vmrd-photo-small.jpg",
+            "regression-jpeg-7680x10240-bomb.jpg",
+        ] {
+            let bytes = std::fs::read(seeds.join(name)).unwrap();
+            n_seeds += 1;
+            for cut in 0..=bytes.len() {
+                let _ = check_complete(&bytes[..cut]);
+                let _ = decode_rgb(&bytes[..cut], p);
+            }
+            for _ in 0..3000 {
+                let mut b = bytes.clone();
+                for _ in 0..1 + next() % 3 {
+                    let i = next() % b.len();
+                    b[i] = next() as u8;
+                }
+                let _ = check_complete(&b);
+                let _ = decode_rgb(&b, p);
+            }
+        }
+        assert_eq!(n_seeds, 3);
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(64))]
         #[test]

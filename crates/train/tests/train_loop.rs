@@ -363,19 +363,26 @@ fn a_run_starts_from_init_weights_and_refuses_other_models() {
     let mut other = config(&d, &root.path().join("other"), 1);
     other.model = ModelConfig::tiny_cornell(64, InputMode::Rgd);
     other.train.init = Some(last_weights(&pre));
-    let e = run_error(&other, quiet());
+    // it reseeds burn's generator before it reads the file: hold the lock
+    let e = {
+        let _g = INIT.lock().unwrap();
+        run_error(&other, quiet())
+    };
     assert!(e.contains("another model configuration"), "{e}");
     assert!(e.contains("input.mode"), "{e}");
 
     let mut missing = config(&d, &root.path().join("missing"), 1);
     missing.train.init = Some(root.path().join("nope.safetensors"));
-    let e = run_error(&missing, quiet());
+    let e = {
+        let _g = INIT.lock().unwrap();
+        run_error(&missing, quiet())
+    };
     assert!(e.contains("nope.safetensors"), "{e}");
     assert!(!root.path().join("missing").join("checkpoints").exists());
 }
 
-/// `train.conv = "gemm"` trains the same network as burn's convolutions: after an epoch
-/// of SGD steps the weights agree to 1e-4.
+/// `train.conv = "gemm"` trains the same network as burn's convolutions: an epoch of SGD
+/// steps gives the same losses to 1e-3.
 #[test]
 fn gemm_convolutions_train_the_same_network() {
     let root = tempfile::tempdir().unwrap();
