@@ -133,3 +133,44 @@ mod tests {
         assert!(number_f32("abc").unwrap_err().contains("not a number"));
     }
 }
+
+/// Parses an object count flag, `MIN-MAX` or `N`, with `1 <= MIN <= MAX` and, when `max`
+/// is given, `MAX <= max` (the one parser of `synth --objects` and `sim-bench --objects`).
+pub fn parse_count_range(s: &str, max: Option<u32>) -> Result<(u32, u32), String> {
+    let bad = || format!("expected MIN-MAX or N, got {s:?}");
+    let (lo, hi): (u32, u32) = match s.split_once('-') {
+        Some((a, b)) => (
+            a.trim().parse().map_err(|_| bad())?,
+            b.trim().parse().map_err(|_| bad())?,
+        ),
+        None => {
+            let n = s.trim().parse().map_err(|_| bad())?;
+            (n, n)
+        }
+    };
+    match max {
+        Some(m) if lo == 0 || hi < lo || hi > m => {
+            Err(format!("object range {s:?}: need 1 <= MIN <= MAX <= {m}"))
+        }
+        None if lo == 0 || hi < lo => Err(format!("object range {s:?}: need 1 <= MIN <= MAX")),
+        _ => Ok((lo, hi)),
+    }
+}
+
+/// Parses an image size flag `WxH` within `min ..= max` per side (the one parser of
+/// `synth --size` and `sim-bench --size`, each with its own bounds).
+pub fn parse_image_size(s: &str, min: (u32, u32), max: (u32, u32)) -> Result<(u32, u32), String> {
+    let bad = || format!("expected WxH like 320x240, got {s:?}");
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
+    let (w, h): (u32, u32) = (
+        w.trim().parse().map_err(|_| bad())?,
+        h.trim().parse().map_err(|_| bad())?,
+    );
+    if !(min.0..=max.0).contains(&w) || !(min.1..=max.1).contains(&h) {
+        return Err(format!(
+            "image size {s:?} out of range ({}x{}..{}x{})",
+            min.0, min.1, max.0, max.1
+        ));
+    }
+    Ok((w, h))
+}

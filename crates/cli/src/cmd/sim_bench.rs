@@ -103,34 +103,11 @@ pub struct SimBenchArgs {
 }
 
 fn parse_range(s: &str) -> Result<(u32, u32), String> {
-    let bad = || format!("expected MIN-MAX or N, got {s:?}");
-    let (lo, hi) = match s.split_once('-') {
-        Some((a, b)) => (
-            a.trim().parse().map_err(|_| bad())?,
-            b.trim().parse().map_err(|_| bad())?,
-        ),
-        None => {
-            let n = s.trim().parse().map_err(|_| bad())?;
-            (n, n)
-        }
-    };
-    if lo == 0 || hi < lo || hi > 20 {
-        return Err(format!("object range {s:?}: need 1 <= MIN <= MAX <= 20"));
-    }
-    Ok((lo, hi))
+    super::parse_count_range(s, Some(20))
 }
 
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let bad = || format!("expected WxH like 320x240, got {s:?}");
-    let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
-    let (w, h): (u32, u32) = (
-        w.trim().parse().map_err(|_| bad())?,
-        h.trim().parse().map_err(|_| bad())?,
-    );
-    if !(64..=1920).contains(&w) || !(48..=1440).contains(&h) {
-        return Err(format!("image size {s:?} out of range (64x48..1920x1440)"));
-    }
-    Ok((w, h))
+    super::parse_image_size(s, (64, 48), (1920, 1440))
 }
 
 /// The size and FNV-1a 64-bit hash of a file's bytes: what `--resume` compares to know

@@ -89,29 +89,11 @@ fn parse_kind(s: &str) -> Result<PileKind, String> {
 }
 
 fn parse_range(s: &str) -> Result<(u32, u32), String> {
-    let bad = || format!("expected MIN-MAX or N, got {s:?}");
-    let (a, b) = match s.split_once('-') {
-        Some((a, b)) => (a.trim(), b.trim()),
-        None => (s.trim(), s.trim()),
-    };
-    let (a, b) = (a.parse().map_err(|_| bad())?, b.parse().map_err(|_| bad())?);
-    if a == 0 || b < a {
-        return Err(format!("objects range {s:?}: need 1 <= MIN <= MAX"));
-    }
-    Ok((a, b))
+    super::parse_count_range(s, None)
 }
 
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let bad = || format!("expected WxH like 640x480, got {s:?}");
-    let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
-    let (w, h): (u32, u32) = (
-        w.trim().parse().map_err(|_| bad())?,
-        h.trim().parse().map_err(|_| bad())?,
-    );
-    if !(8..=8192).contains(&w) || !(8..=8192).contains(&h) {
-        return Err(format!("image size {s:?} out of range (8..8192)"));
-    }
-    Ok((w, h))
+    super::parse_image_size(s, (8, 8), (8192, 8192))
 }
 
 /// Runs the subcommand.
