@@ -114,26 +114,6 @@ impl ScoreThresholds {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn number_flags_say_too_large_and_refuse_infinity() {
-        assert_eq!(number_f32("0.25"), Ok(0.25));
-        assert_eq!(number_f64("-3"), Ok(-3.0));
-        let e = number_f32("1e999").unwrap_err();
-        assert!(e.contains("1e999 is too large"), "{e}");
-        let e = number_f32("1e39").unwrap_err();
-        assert!(e.contains("too large"), "{e}");
-        assert!(number_f64("1e39").is_ok());
-        assert!(number_f32("inf").unwrap_err().contains("infinity"));
-        assert!(number_f32("-Infinity").unwrap_err().contains("infinity"));
-        assert!(number_f32("NaN").unwrap_err().contains("not a number"));
-        assert!(number_f32("abc").unwrap_err().contains("not a number"));
-    }
-}
-
 /// Parses an object count flag, `MIN-MAX` or `N`, with `1 <= MIN <= MAX` and, when `max`
 /// is given, `MAX <= max` (the one parser of `synth --objects` and `sim-bench --objects`).
 pub fn parse_count_range(s: &str, max: Option<u32>) -> Result<(u32, u32), String> {
@@ -173,4 +153,24 @@ pub fn parse_image_size(s: &str, min: (u32, u32), max: (u32, u32)) -> Result<(u3
         ));
     }
     Ok((w, h))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn number_flags_say_too_large_and_refuse_infinity() {
+        assert_eq!(number_f32("0.25"), Ok(0.25));
+        assert_eq!(number_f64("-3"), Ok(-3.0));
+        let e = number_f32("1e999").unwrap_err();
+        assert!(e.contains("1e999 is too large"), "{e}");
+        let e = number_f32("1e39").unwrap_err();
+        assert!(e.contains("too large"), "{e}");
+        assert!(number_f64("1e39").is_ok());
+        assert!(number_f32("inf").unwrap_err().contains("infinity"));
+        assert!(number_f32("-Infinity").unwrap_err().contains("infinity"));
+        assert!(number_f32("NaN").unwrap_err().contains("not a number"));
+        assert!(number_f32("abc").unwrap_err().contains("not a number"));
+    }
 }
