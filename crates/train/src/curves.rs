@@ -85,6 +85,13 @@ fn epoch_range(rows: &[EpochRecord]) -> std::ops::Range<f64> {
     first..last.max(first + 1.0)
 }
 
+/// Labels on the epoch axis: one an epoch up to 10 epochs, so that short runs show whole
+/// epochs (plotters would otherwise place fractional ticks that print as "1 1 1 2 2").
+fn epoch_labels(rows: &[EpochRecord]) -> usize {
+    let r = epoch_range(rows);
+    ((r.end - r.start) as usize + 1).clamp(2, 10)
+}
+
 /// One named series: a line of `stroke` pixels with a dot of `radius` at every point, and
 /// its legend entry.
 fn draw_named_series<'a, DB, CT>(
@@ -162,6 +169,7 @@ where
     chart
         .configure_mesh()
         .x_desc("epoch")
+        .x_labels(epoch_labels(rows))
         .x_label_formatter(&|v| format!("{v:.0}"))
         .y_desc("loss")
         .label_style((FAMILY, 13))
@@ -200,6 +208,7 @@ where
     chart
         .configure_mesh()
         .x_desc("epoch")
+        .x_labels(epoch_labels(rows))
         .x_label_formatter(&|v| format!("{v:.0}"))
         .y_label_formatter(&|v| format!("{v:.1}"))
         .y_desc("metric / relative lr")
@@ -283,5 +292,13 @@ mod tests {
     fn one_epoch_and_no_rows_still_draw() {
         render_curves(&rows(1)).unwrap();
         render_curves(&[]).unwrap();
+    }
+
+    #[test]
+    fn short_runs_label_whole_epochs() {
+        assert_eq!(epoch_labels(&rows(3)), 3);
+        assert_eq!(epoch_labels(&rows(1)), 2);
+        assert_eq!(epoch_labels(&rows(60)), 10);
+        render_curves(&rows(3)).unwrap();
     }
 }
