@@ -1,7 +1,8 @@
-//! Convolution FLOPs of an exported graph, for the benchmark's GEMM floor.
+//! The shapes through an exported graph, and its convolution FLOPs, for the benchmark's
+//! GEMM floor and memory estimate.
 
 use crate::OnnxError;
-use crate::proto::{AttributeProto, ModelProto};
+use crate::proto::{AttributeProto, ModelProto, NodeProto};
 use std::collections::HashMap;
 
 fn attr_ints<'a>(attrs: &'a [AttributeProto], name: &str) -> Option<&'a [i64]> {
@@ -11,16 +12,28 @@ fn attr_ints<'a>(attrs: &'a [AttributeProto], name: &str) -> Option<&'a [i64]> {
         .map(|a| a.ints.as_slice())
 }
 
-/// `2 x` multiply-adds of every `Conv` node of `model` (an [`crate::export`] graph) for a
-/// `[batch, channels, height, width]` input: the arithmetic a convolution-as-GEMM
-/// implementation cannot avoid. Other operators (activations, pooling, resizing) are
-/// memory-bound and not counted.
-pub fn conv_flops(
+/// One node of an exported graph with the shapes that [`node_shapes`] found for it.
+#[derive(Debug, Clone, Copy)]
+pub struct NodeShape<'a> {
+    /// The node.
+    pub node: &'a NodeProto,
+    /// Its first input, `[channels, height, width]` (the batch dimension left out).
+    pub input: [i64; 3],
+    /// Its output, `[channels, height, width]`.
+    pub output: [i64; 3],
+    /// A `Conv` node's weight dimensions `[c_out, c_in, k_h, k_w]`; `None` for the others.
+    pub weight: Option<[i64; 4]>,
+}
+
+/// Every node of `model` (an [`crate::export`] graph) in order, with its input and output
+/// shapes for a `height x width` input: the shape walk that the benchmark's FLOP count and
+/// its memory estimate share. An unknown input, a `Conv` without a 4-D weight or a zero
+/// stride is an error naming the node.
+pub fn node_shapes(
     model: &ModelProto,
-    batch: usize,
     height: usize,
     width: usize,
-) -> Result<f64, OnnxError> {
+) -> Result<Vec<NodeShape<'_>>, OnnxError> {
     let graph = model
         .graph
         .as_ref()
@@ -45,53 +58,96 @@ pub fn conv_flops(
     // name -> (channels, height, width)
     let mut shape: HashMap<String, [i64; 3]> = HashMap::new();
     shape.insert(input.name.clone(), [channels, height as i64, width as i64]);
-    let mut flops = 0.0;
+    let mut out = Vec::with_capacity(graph.node.len());
     for n in &graph.node {
+        let invalid = |what: &str| OnnxError::Invalid(format!("{}: {what}", n.name));
         let get = |i: usize| -> Result<[i64; 3], OnnxError> {
             n.input
                 .get(i)
                 .and_then(|x| shape.get(x))
                 .copied()
-                .ok_or_else(|| OnnxError::Invalid(format!("{}: unknown input shape", n.name)))
+                .ok_or_else(|| invalid("unknown input shape"))
         };
-        let out = match n.op_type.as_str() {
+        let strides = || -> Result<&[i64], OnnxError> {
+            let s = attr_ints(&n.attribute, "strides").unwrap_or(&[1, 1]);
+            if s.len() < 2 || s.iter().any(|&v| v < 1) {
+                return Err(invalid("strides must be two positive numbers"));
+            }
+            Ok(s)
+        };
+        let first = get(0)?;
+        let mut weight = None;
+        let output = match n.op_type.as_str() {
             "Conv" => {
-                let [_, h, w] = get(0)?;
+                let [_, h, w] = first;
                 let wd = n
                     .input
                     .get(1)
                     .and_then(|w| dims.get(w.as_str()))
-                    .ok_or_else(|| OnnxError::Invalid(format!("{}: no weight", n.name)))?;
-                let (co, ci, kh, kw) = (wd[0], wd[1], wd[2], wd[3]);
-                let s = attr_ints(&n.attribute, "strides").unwrap_or(&[1, 1]);
+                    .filter(|d| d.len() == 4)
+                    .ok_or_else(|| invalid("no weight"))?;
+                let wd = [wd[0], wd[1], wd[2], wd[3]];
+                weight = Some(wd);
+                let s = strides()?;
                 let p = attr_ints(&n.attribute, "pads").unwrap_or(&[0, 0, 0, 0]);
-                let oh = (h + p[0] + p[2] - kh) / s[0] + 1;
-                let ow = (w + p[1] + p[3] - kw) / s[1] + 1;
-                flops += 2.0 * (batch as f64) * (co * ci * kh * kw * oh * ow) as f64;
-                [co, oh, ow]
+                if p.len() < 4 {
+                    return Err(invalid("pads must be four numbers"));
+                }
+                let oh = (h + p[0] + p[2] - wd[2]) / s[0] + 1;
+                let ow = (w + p[1] + p[3] - wd[3]) / s[1] + 1;
+                [wd[0], oh, ow]
             }
             "MaxPool" => {
-                let [c, h, w] = get(0)?;
+                let [c, h, w] = first;
                 let k = attr_ints(&n.attribute, "kernel_shape").unwrap_or(&[1, 1]);
-                let s = attr_ints(&n.attribute, "strides").unwrap_or(&[1, 1]);
+                if k.len() < 2 {
+                    return Err(invalid("kernel_shape must be two numbers"));
+                }
+                let s = strides()?;
                 [c, (h - k[0]) / s[0] + 1, (w - k[1]) / s[1] + 1]
             }
             "Resize" => {
-                let [c, h, w] = get(0)?;
+                let [c, h, w] = first;
                 [c, 2 * h, 2 * w]
             }
             "Concat" => {
-                let [a, h, w] = get(0)?;
+                let [a, h, w] = first;
                 let [b, _, _] = get(1)?;
                 [a + b, h, w]
             }
-            _ => get(0)?,
+            _ => first,
         };
         for o in &n.output {
-            shape.insert(o.clone(), out);
+            shape.insert(o.clone(), output);
         }
+        out.push(NodeShape {
+            node: n,
+            input: first,
+            output,
+            weight,
+        });
     }
-    Ok(flops)
+    Ok(out)
+}
+
+/// `2 x` multiply-adds of every `Conv` node of `model` (an [`crate::export`] graph) for a
+/// `[batch, channels, height, width]` input: the arithmetic a convolution-as-GEMM
+/// implementation cannot avoid. Other operators (activations, pooling, resizing) are
+/// memory-bound and not counted.
+pub fn conv_flops(
+    model: &ModelProto,
+    batch: usize,
+    height: usize,
+    width: usize,
+) -> Result<f64, OnnxError> {
+    Ok(node_shapes(model, height, width)?
+        .iter()
+        .filter_map(|n| {
+            let [co, ci, kh, kw] = n.weight?;
+            let [_, oh, ow] = n.output;
+            Some(2.0 * (batch as f64) * (co * ci * kh * kw * oh * ow) as f64)
+        })
+        .sum())
 }
 
 #[cfg(test)]

@@ -16,7 +16,7 @@ pub mod proto;
 pub mod runtime;
 
 pub use export::{ExportOptions, export, output_names, to_bytes, write_onnx};
-pub use flops::conv_flops;
+pub use flops::{NodeShape, conv_flops, node_shapes};
 
 use std::path::PathBuf;
 

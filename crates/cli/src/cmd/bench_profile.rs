@@ -74,88 +74,22 @@ pub fn memory_estimate(
     train_batch: usize,
     size: usize,
 ) -> Result<MemoryEstimate, String> {
-    use std::collections::HashMap;
     let graph = model.graph.as_ref().ok_or("the model has no graph")?;
-    let ints = |n: &mtgrasp_onnx::proto::NodeProto, name: &str| -> Option<Vec<i64>> {
-        n.attribute
-            .iter()
-            .find(|a| a.name == name)
-            .map(|a| a.ints.clone())
-    };
-    let dims: HashMap<&str, &[i64]> = graph
-        .initializer
-        .iter()
-        .map(|t| (t.name.as_str(), t.dims.as_slice()))
-        .collect();
     let params: f64 = graph
         .initializer
         .iter()
         .map(|t| t.dims.iter().product::<i64>() as f64)
         .sum();
-    let input = graph.input.first().ok_or("the graph has no input")?;
-    let channels = input
-        .r#type
-        .as_ref()
-        .and_then(|t| t.tensor_type.as_ref())
-        .and_then(|t| t.shape.as_ref())
-        .and_then(|s| s.dim.get(1))
-        .and_then(|d| d.dim_value)
-        .ok_or("the input's channel count is not fixed")?;
-    let s = size as i64;
-    let mut shape: HashMap<String, [i64; 3]> = HashMap::new();
-    shape.insert(input.name.clone(), [channels, s, s]);
+    let nodes = mtgrasp_onnx::node_shapes(model, size, size).map_err(|e| e.to_string())?;
     let (mut largest_conv, mut all) = (0.0f64, 0.0f64);
-    for n in &graph.node {
-        let get = |i: usize| -> Result<[i64; 3], String> {
-            n.input
-                .get(i)
-                .and_then(|x| shape.get(x))
-                .copied()
-                .ok_or_else(|| format!("{}: unknown input shape", n.name))
-        };
-        let out = match n.op_type.as_str() {
-            "Conv" => {
-                let [ci, h, w] = get(0)?;
-                let wd = n
-                    .input
-                    .get(1)
-                    .and_then(|w| dims.get(w.as_str()))
-                    .filter(|d| d.len() == 4)
-                    .ok_or_else(|| format!("{}: no weight", n.name))?;
-                let (co, kh, kw) = (wd[0], wd[2], wd[3]);
-                let st = ints(n, "strides").unwrap_or_else(|| vec![1, 1]);
-                let p = ints(n, "pads").unwrap_or_else(|| vec![0, 0, 0, 0]);
-                let oh = (h + p[0] + p[2] - kh) / st[0].max(1) + 1;
-                let ow = (w + p[1] + p[3] - kw) / st[1].max(1) + 1;
-                let step = (ci * h * w + ci * kh * kw * oh * ow + co * oh * ow) as f64;
-                largest_conv = largest_conv.max(step);
-                [co, oh, ow]
-            }
-            "MaxPool" => {
-                let [c, h, w] = get(0)?;
-                let k = ints(n, "kernel_shape").unwrap_or_else(|| vec![1, 1]);
-                let st = ints(n, "strides").unwrap_or_else(|| vec![1, 1]);
-                [
-                    c,
-                    (h - k[0]) / st[0].max(1) + 1,
-                    (w - k[1]) / st[1].max(1) + 1,
-                ]
-            }
-            "Resize" => {
-                let [c, h, w] = get(0)?;
-                [c, 2 * h, 2 * w]
-            }
-            "Concat" => {
-                let [a, h, w] = get(0)?;
-                let [b, _, _] = get(1)?;
-                [a + b, h, w]
-            }
-            _ => get(0)?,
-        };
-        all += (out[0] * out[1] * out[2]) as f64;
-        for o in &n.output {
-            shape.insert(o.clone(), out);
+    for n in &nodes {
+        if let Some([co, _, kh, kw]) = n.weight {
+            let [ci, h, w] = n.input;
+            let [_, oh, ow] = n.output;
+            let step = (ci * h * w + ci * kh * kw * oh * ow + co * oh * ow) as f64;
+            largest_conv = largest_conv.max(step);
         }
+        all += n.output.iter().product::<i64>() as f64;
     }
     const F32: f64 = 4.0;
     Ok(MemoryEstimate {
