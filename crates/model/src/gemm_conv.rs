@@ -47,6 +47,14 @@ pub fn training_conv() -> TrainingConv {
     TRAINING_CONV.with(Cell::get)
 }
 
+/// Runs `f` with convolution `c` on this thread, then restores the one set before.
+pub fn with_training_conv<T>(c: TrainingConv, f: impl FnOnce() -> T) -> T {
+    let before = TRAINING_CONV.with(|t| t.replace(c));
+    let out = f();
+    set_training_conv(before);
+    out
+}
+
 /// Whether [`conv2d_gemm`] computes `conv`: square kernel, stride 1, no dilation, one
 /// group, symmetric padding of `kernel / 2` (or none for 1x1).
 pub fn gemm_applies(conv: &Conv2d) -> bool {
@@ -288,15 +296,13 @@ mod network_tests {
             )
         };
         let grads = |choice: TrainingConv| {
-            set_training_conv(choice);
-            let out = net.forward(x()).unwrap();
+            let out = with_training_conv(choice, || net.forward(x()).unwrap());
             let loss = out
                 .gd
                 .iter()
                 .map(|o| o.clone().powi_scalar(2).mean())
                 .reduce(|a, b| a + b)
                 .unwrap();
-            set_training_conv(TrainingConv::Burn);
             let g = loss.backward();
             let mut v = Vec::new();
             net.visit(&mut Collect {

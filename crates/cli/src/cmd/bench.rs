@@ -8,7 +8,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use mtgrasp_infer::weights::resolve_weights;
 use mtgrasp_infer::{Backend, Predictor};
-use mtgrasp_model::gemm_conv::{TrainingConv, set_training_conv};
+use mtgrasp_model::gemm_conv::{TrainingConv, with_training_conv};
 use mtgrasp_model::{Device, InputMode, ModelConfig, MultiTaskNet, Tensor};
 use mtgrasp_scene::{ConfidentView, PostprocessConfig, Target};
 use mtgrasp_train::step_timing::bench_values;
@@ -549,17 +549,17 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
     if a.train_batch > 0 {
         for (conv, label) in &convs {
             eprintln!("timing a {burn} training step ({conv:?} convolutions) ...");
-            set_training_conv(*conv);
-            let times = mtgrasp_train::step_timing::time_train_steps(
-                &device,
-                &cfg,
-                a.train_batch,
-                size,
-                1.min(a.warmup),
-                a.runs.min(5),
-            );
-            set_training_conv(TrainingConv::Burn);
-            burn_train.push((label.clone(), Stats::of(&times?)));
+            let times = with_training_conv(*conv, || {
+                mtgrasp_train::step_timing::time_train_steps(
+                    &device,
+                    &cfg,
+                    a.train_batch,
+                    size,
+                    1.min(a.warmup),
+                    a.runs.min(5),
+                )
+            })?;
+            burn_train.push((label.clone(), Stats::of(&times)));
         }
     }
     let torch_train = torch
@@ -745,17 +745,16 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
         let steps = a.runs.min(3);
         for (conv, label) in &convs {
             eprintln!("profiling a {burn} training step ({conv:?} convolutions) ...");
-            set_training_conv(*conv);
-            let p = mtgrasp_train::step_profile::profile_train_step(
-                &device,
-                &cfg,
-                a.train_batch,
-                size,
-                1.min(a.warmup),
-                steps,
-            );
-            set_training_conv(TrainingConv::Burn);
-            let p = p?;
+            let p = with_training_conv(*conv, || {
+                mtgrasp_train::step_profile::profile_train_step(
+                    &device,
+                    &cfg,
+                    a.train_batch,
+                    size,
+                    1.min(a.warmup),
+                    steps,
+                )
+            })?;
             println!(
                 "\n{label}, batch {}, phase by phase and layer by layer (mean of {steps} steps):",
                 a.train_batch
