@@ -20,25 +20,6 @@ fn weights(dir: &Path, cfg: &ModelConfig) -> PathBuf {
     p
 }
 
-/// A textured JPEG (every block holds data).
-fn jpeg(w: u32, h: u32) -> Vec<u8> {
-    let px: Vec<u8> = (0..w * h)
-        .flat_map(|i| {
-            let (x, y) = (i % w, i / w);
-            [
-                (x * 7 % 256) as u8,
-                (y * 3 % 256) as u8,
-                ((x ^ y) % 256) as u8,
-            ]
-        })
-        .collect();
-    let mut out = Vec::new();
-    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 90)
-        .encode(&px, w, h, image::ExtendedColorType::Rgb8)
-        .unwrap();
-    out
-}
-
 #[test]
 fn predict_refuses_a_cut_jpeg_naming_it_and_never_prints_negative_zero() {
     let root = tempfile::tempdir().unwrap();
@@ -48,7 +29,7 @@ fn predict_refuses_a_cut_jpeg_naming_it_and_never_prints_negative_zero() {
     );
     let imgs = root.path().join("imgs");
     std::fs::create_dir_all(&imgs).unwrap();
-    let whole = jpeg(320, 240);
+    let whole = mtgrasp_testutil::textured_jpeg(320, 240, false);
     std::fs::write(imgs.join("00001.jpg"), &whole[..whole.len() / 2]).unwrap();
     let mut big = whole.clone();
     let sof = big.windows(2).position(|m| m == [0xFF, 0xC0]).unwrap();
@@ -77,7 +58,7 @@ fn predict_refuses_a_cut_jpeg_naming_it_and_never_prints_negative_zero() {
 fn weights_that_are_a_device_are_not_a_folder() {
     let root = tempfile::tempdir().unwrap();
     let img = root.path().join("a.jpg");
-    std::fs::write(&img, jpeg(64, 48)).unwrap();
+    std::fs::write(&img, mtgrasp_testutil::textured_jpeg(64, 48, false)).unwrap();
     mtgrasp()
         .args(["predict", "--weights", "/dev/zero", "--image"])
         .arg(&img)

@@ -919,29 +919,7 @@ mod tests {
         assert!(t.elapsed().as_secs_f64() < 1.0);
     }
 
-    /// A textured `w x h` JPEG (every block holds data), colour or grey.
-    fn jpeg(w: u32, h: u32, grey: bool) -> Vec<u8> {
-        let px: Vec<u8> = (0..w * h)
-            .flat_map(|i| {
-                let (x, y) = (i % w, i / w);
-                [
-                    (x * 7 % 256) as u8,
-                    (y * 3 % 256) as u8,
-                    ((x ^ y) % 256) as u8,
-                ]
-            })
-            .collect();
-        let mut out = Vec::new();
-        let mut enc = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 90);
-        if grey {
-            let g: Vec<u8> = px.chunks(3).map(|c| c[0] / 2 + c[1] / 2).collect();
-            enc.encode(&g, w, h, image::ExtendedColorType::L8).unwrap();
-        } else {
-            enc.encode(&px, w, h, image::ExtendedColorType::Rgb8)
-                .unwrap();
-        }
-        out
-    }
+    use mtgrasp_testutil::textured_jpeg as jpeg;
 
     /// `bytes` with its frame header (SOF0) claiming `w x h`.
     fn claiming(mut bytes: Vec<u8>, w: u16, h: u16) -> Vec<u8> {
@@ -1041,20 +1019,8 @@ mod tests {
             assert_eq!(e.path, p, "{e}");
         }
         // A PNG whose header claims more rows than its data holds.
-        let mut tall = png.clone();
-        tall[20..24].copy_from_slice(&96u32.to_be_bytes());
-        let mut c = !0u32;
-        for &x in &tall[12..29] {
-            c ^= u32::from(x);
-            for _ in 0..8 {
-                c = if c & 1 == 1 {
-                    (c >> 1) ^ 0xEDB8_8320
-                } else {
-                    c >> 1
-                };
-            }
-        }
-        tall[29..33].copy_from_slice(&(!c).to_be_bytes());
+        let width = u32::from_be_bytes([png[16], png[17], png[18], png[19]]);
+        let tall = mtgrasp_testutil::png_with_size(&png, width, 96);
         assert!(decode_rgb(&tall, Path::new("tall.png")).is_err());
         let d = encode_depth_png_mm(&ramp(40, 30)).unwrap();
         assert!(decode_depth_png_mm(&d[..d.len() / 2], Path::new("d.png")).is_err());

@@ -16,25 +16,6 @@ fn b64(b: &[u8]) -> String {
     base64::engine::general_purpose::STANDARD.encode(b)
 }
 
-/// A textured JPEG (every block holds data).
-fn jpeg(w: u32, h: u32) -> Vec<u8> {
-    let px: Vec<u8> = (0..w * h)
-        .flat_map(|i| {
-            let (x, y) = (i % w, i / w);
-            [
-                (x * 7 % 256) as u8,
-                (y * 3 % 256) as u8,
-                ((x ^ y) % 256) as u8,
-            ]
-        })
-        .collect();
-    let mut out = Vec::new();
-    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 90)
-        .encode(&px, w, h, image::ExtendedColorType::Rgb8)
-        .unwrap();
-    out
-}
-
 fn post(c: &mtgrasp_serve::Client, path: &str, body: &Value) -> (u16, Value) {
     let r = c
         .post(path, "application/json", body.to_string().as_bytes())
@@ -46,7 +27,7 @@ fn post(c: &mtgrasp_serve::Client, path: &str, body: &Value) -> (u16, Value) {
 fn broken_images_are_400_naming_the_image() {
     let dir = tempfile::tempdir().unwrap();
     let (server, c) = serve_tiny(dir.path(), Limits::default());
-    let whole = jpeg(1040, 780);
+    let whole = mtgrasp_testutil::textured_jpeg(1040, 780, false);
     let (status, _) = post(&c, "/v1/detect", &json!({"image": b64(&whole)}));
     assert_eq!(status, 200);
     // Cut in half: it used to answer 200 with detections on the grey-filled rest.

@@ -251,6 +251,54 @@ impl SampleBuilder {
     }
 }
 
+/// A textured `w x h` JPEG at quality 90, colour or grey: every 8x8 block holds data, so a
+/// file cut short misses blocks (what the truncation tests need).
+pub fn textured_jpeg(w: u32, h: u32, grey: bool) -> Vec<u8> {
+    let px: Vec<u8> = (0..w * h)
+        .flat_map(|i| {
+            let (x, y) = (i % w, i / w);
+            [
+                (x * 7 % 256) as u8,
+                (y * 3 % 256) as u8,
+                ((x ^ y) % 256) as u8,
+            ]
+        })
+        .collect();
+    let mut out = Vec::new();
+    let mut enc = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 90);
+    if grey {
+        let g: Vec<u8> = px.chunks(3).map(|c| c[0] / 2 + c[1] / 2).collect();
+        enc.encode(&g, w, h, image::ExtendedColorType::L8).unwrap();
+    } else {
+        enc.encode(&px, w, h, image::ExtendedColorType::Rgb8)
+            .unwrap();
+    }
+    out
+}
+
+/// `png` with the width and height of its header replaced and the header's CRC computed
+/// anew: a well-formed file that claims another size than its data holds (a decompression
+/// bomb's header, or rows that are not there).
+pub fn png_with_size(png: &[u8], w: u32, h: u32) -> Vec<u8> {
+    let mut png = png.to_vec();
+    png[16..20].copy_from_slice(&w.to_be_bytes());
+    png[20..24].copy_from_slice(&h.to_be_bytes());
+    // CRC-32 of the IHDR chunk's type and data (bytes 12..29), as the PNG format has it
+    let mut c = !0u32;
+    for &x in &png[12..29] {
+        c ^= u32::from(x);
+        for _ in 0..8 {
+            c = if c & 1 == 1 {
+                (c >> 1) ^ 0xEDB8_8320
+            } else {
+                c >> 1
+            };
+        }
+    }
+    png[29..33].copy_from_slice(&(!c).to_be_bytes());
+    png
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -149,22 +149,7 @@ pub fn check_detect_answer(doc: &Value, status: u16, body: &Value) {
 /// A PNG whose header claims `w x h` pixels (with a valid header checksum) and holds a
 /// 4x4 image: a decompression bomb's header.
 pub fn png_claiming(w: u32, h: u32) -> Vec<u8> {
-    let mut png = image(4, 4, false);
-    png[16..20].copy_from_slice(&w.to_be_bytes());
-    png[20..24].copy_from_slice(&h.to_be_bytes());
-    let mut c = !0u32;
-    for &x in &png[12..29] {
-        c ^= u32::from(x);
-        for _ in 0..8 {
-            c = if c & 1 == 1 {
-                (c >> 1) ^ 0xEDB8_8320
-            } else {
-                c >> 1
-            };
-        }
-    }
-    png[29..33].copy_from_slice(&(!c).to_be_bytes());
-    png
+    mtgrasp_testutil::png_with_size(&image(4, 4, false), w, h)
 }
 
 /// One answer read off a raw socket.
