@@ -160,31 +160,12 @@ mod tests {
     use super::*;
     use mtgrasp_data::image_io::{encode_depth_png_mm, encode_depth_tiff, encode_rgb};
 
-    fn crc32(b: &[u8]) -> u32 {
-        let mut c = !0u32;
-        for &x in b {
-            c ^= u32::from(x);
-            for _ in 0..8 {
-                c = if c & 1 == 1 {
-                    (c >> 1) ^ 0xEDB8_8320
-                } else {
-                    c >> 1
-                };
-            }
-        }
-        !c
-    }
-
     #[test]
     fn bombs_are_refused_from_the_header() {
         // A PNG header claiming 100000 x 100000 pixels, and nothing behind it.
         let img = RgbImage::new(4, 4);
-        let mut png = encode_rgb(&img, false).unwrap();
-        // IHDR width/height live at bytes 16..24.
-        png[16..20].copy_from_slice(&100_000u32.to_be_bytes());
-        png[20..24].copy_from_slice(&100_000u32.to_be_bytes());
-        let crc = crc32(&png[12..29]);
-        png[29..33].copy_from_slice(&crc.to_be_bytes());
+        let png = encode_rgb(&img, false).unwrap();
+        let png = mtgrasp_testutil::png_with_size(&png, 100_000, 100_000);
         let e = colour(&png, 4096, 16 << 20).unwrap_err();
         assert_eq!(e.status, StatusCode::PAYLOAD_TOO_LARGE, "{e}");
         assert_eq!(e.field.as_deref(), Some("image"));

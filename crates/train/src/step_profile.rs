@@ -18,11 +18,11 @@
 //! operations one by one.
 
 use crate::TrainError;
-use crate::step_timing::{bench_values, surrogate_loss};
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use crate::step_timing::{bench_values, fresh_training, surrogate_loss};
+use burn::optim::GradientsParams;
 use burn::tensor::TensorData;
 use mtgrasp_model::layer_walk::{LayerHook, walk};
-use mtgrasp_model::{Device, ModelConfig, MultiTaskNet, Tensor};
+use mtgrasp_model::{Device, ModelConfig, Tensor};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
@@ -179,10 +179,7 @@ pub fn profile_train_step(
     if runs == 0 {
         return Err(TrainError::Run("profile at least one step".into()));
     }
-    let device = device.clone().autodiff();
-    device.seed(0);
-    let mut net = MultiTaskNet::new(cfg, &device)?;
-    let mut optim: ModuleOptimizer = AdamConfig::new().init();
+    let (device, mut net, mut optim) = fresh_training(device, cfg)?;
     let c = cfg.input.mode.channels();
     let values = bench_values(batch * c * size * size);
     let input = || {

@@ -30,6 +30,18 @@ pub fn surrogate_loss(out: &HeadOutputs) -> Result<Tensor<1>, TrainError> {
         .ok_or_else(|| TrainError::Run("the network has no outputs".into()))
 }
 
+/// What a timed training step starts from: `device` with autodiff, seeded 0, a fresh
+/// network of `cfg` on it and an Adam optimiser.
+pub(crate) fn fresh_training(
+    device: &Device,
+    cfg: &ModelConfig,
+) -> Result<(Device, MultiTaskNet, ModuleOptimizer), TrainError> {
+    let device = device.clone().autodiff();
+    device.seed(0);
+    let net = MultiTaskNet::new(cfg, &device)?;
+    Ok((device, net, AdamConfig::new().init()))
+}
+
 /// Times `runs` training steps of a fresh network of `cfg` at batch `batch` and input side
 /// `size` (after `warmup` untimed steps) on `device` (flex: burn's CPU backend, eager) with
 /// autodiff. Each step ends with a device synchronisation, so that a GPU backend's queued
@@ -42,10 +54,7 @@ pub fn time_train_steps(
     warmup: usize,
     runs: usize,
 ) -> Result<Vec<Duration>, TrainError> {
-    let device = device.clone().autodiff();
-    device.seed(0);
-    let mut net = MultiTaskNet::new(cfg, &device)?;
-    let mut optim: ModuleOptimizer = AdamConfig::new().init();
+    let (device, mut net, mut optim) = fresh_training(device, cfg)?;
     let c = cfg.input.mode.channels();
     let values = bench_values(batch * c * size * size);
     let mut times = Vec::with_capacity(runs);
