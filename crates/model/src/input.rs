@@ -21,7 +21,7 @@ use burn::prelude::*;
 use image::{DynamicImage, RgbImage};
 use mtgrasp_data::DepthImage;
 use mtgrasp_geometry::{BBox, GraspRect, Point};
-use mtgrasp_scene::{GraspDet, ObjectDet};
+use mtgrasp_detections::{GraspDet, ObjectDet};
 
 /// Grey used for padding, `[0, 1]` scale.
 pub const PAD_COLOUR: f32 = 0.5;

@@ -1,6 +1,6 @@
 //! The paper's single multi-task network (SPEC section 2) in burn, and its training
 //! arithmetic: backbones, neck and heads, input preparation, target assignment, loss,
-//! decoding into [`mtgrasp_scene`] detections, and weights files.
+//! decoding into [`mtgrasp_detections`] detections, and weights files.
 //!
 //! It leaves the training loop (optimiser, schedule, checkpoints with optimiser state,
 //! logs) to `mtgrasp-train`, post-processing (NMS, pairing, relations) to `mtgrasp-scene`
@@ -51,7 +51,7 @@
 //! # Decisions (where the paper and SPEC leave a choice)
 //!
 //! - GD-only mode (Cornell) has no classes at all: `classes` empty, no GD class logits
-//!   (6 values per GD anchor) and [`mtgrasp_scene::GraspDet::class_probs`] empty.
+//!   (6 values per GD anchor) and [`mtgrasp_detections::GraspDet::class_probs`] empty.
 //! - Input normalisation: colour / 255; depth = (metres - median valid depth of the
 //!   visible part), clipped to +-1 m (GG-CNN's rule, median for mean; the clip is
 //!   `input.depth_clip_m`), invalid depth 0; letterbox padding grey

@@ -1,6 +1,7 @@
 //! Everything after the network and before the robot, free of tensors.
 //!
-//! - typed raw detections from the network: [`ObjectDet`], [`GraspDet`];
+//! - typed raw detections from the network, [`ObjectDet`] and [`GraspDet`] (re-exported
+//!   from `mtgrasp-detections`, which the network stack links without this crate);
 //! - the paper's post-processing ([`postprocess()`], one [`PostprocessConfig`]): score
 //!   filter, per-class NMS for objects, rotated NMS for grasps, grouping by class, pairing
 //!   each object with its best same-class grasp, and the relation graph from the children
@@ -32,7 +33,6 @@
 //! - Drawing: a GD-only scene draws its best grasp at full strength; ground-truth negative
 //!   grasps are drawn faint.
 
-mod detections;
 pub mod draw;
 mod error;
 pub mod graph;
@@ -41,7 +41,7 @@ pub mod postprocess;
 pub mod predictions;
 pub mod scene;
 
-pub use detections::{GraspDet, ObjectDet};
+pub use mtgrasp_detections::{GraspDet, ObjectDet};
 pub use error::SceneError;
 pub use graph::{DroppedRelation, Relation, RelationGraph};
 pub use plan::{ConfidentView, PickPlan, PickStep, StepReason, Target, plan_pick};

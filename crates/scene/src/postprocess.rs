@@ -6,10 +6,10 @@
 //! 2. **NMS**: greedy per-class NMS for object boxes (continuous IoU, suppress above 0.3 as
 //!    the reference) and rotated NMS for grasp rectangles (exact polygon IoU), per grasp
 //!    class by default so that a grasp on a pen is not suppressed by one on the notebook
-//!    under it. Objects are then capped to the best `max_objects` (100). The grasp NMS
-//!    gives exactly the result of [`mtgrasp_geometry::nms_rects`] but first tries cheap
-//!    upper bounds on the IoU (enclosing boxes, areas, crossing strips), so that only
-//!    pairs that may pass the threshold pay for exact polygon clipping.
+//!    under it. Objects are then capped to the best `max_objects` (100). The grasp NMS is
+//!    [`mtgrasp_geometry::nms_rects`], which first tries cheap upper bounds on the IoU
+//!    (enclosing boxes, areas, crossing strips), so that only pairs that may pass the
+//!    threshold pay for exact polygon clipping.
 //! 3. **Grouping and pairing**: each object takes the best-scoring grasp *of its own
 //!    class* whose overlap with the object box is above `pairing_threshold`. The paper
 //!    measures that overlap as the IoU of the two boxes ([`PairingOverlap::Iou`], the
@@ -35,7 +35,7 @@ use crate::graph::{Relation, RelationGraph};
 use crate::scene::{Scene, SceneGrasp, SceneObject};
 use crate::{GraspDet, ObjectDet, SceneError};
 use mtgrasp_geometry::{
-    BBox, GraspRect, nms_boxes, rect_bbox_intersection, rect_bbox_iou, rect_iou,
+    BBox, GraspRect, nms_boxes, nms_rects, rect_bbox_intersection, rect_bbox_iou,
 };
 use serde::{Deserialize, Serialize};
 
@@ -192,93 +192,6 @@ impl PostprocessConfig {
         unit("child_overlap_threshold", self.child_overlap_threshold)?;
         Ok(())
     }
-}
-
-/// Greedy rotated NMS (as [`mtgrasp_geometry::nms_rects`]: a rectangle is suppressed when
-/// its exact polygon IoU with a kept, better one is above `threshold`), with cheap upper
-/// bounds on the IoU tried first so that only pairs that might pass pay for the exact
-/// polygon clipping. Returns indices into `rects`, best first.
-fn rotated_nms<'a>(rects: &[&'a GraspRect], scores: &[f32], threshold: f64) -> Vec<usize> {
-    /// What the bounds need of a rectangle, computed once.
-    struct Prepared<'r> {
-        rect: &'r GraspRect,
-        /// Half extents of the enclosing axis-aligned box.
-        half_x: f64,
-        half_y: f64,
-        area: f64,
-        sin: f64,
-        cos: f64,
-    }
-    let prepare = |rect: &'a GraspRect| -> Prepared<'a> {
-        let (sin, cos) = rect.angle.sin_cos();
-        let (hw, hh) = (rect.width / 2.0, rect.height / 2.0);
-        Prepared {
-            rect,
-            half_x: cos.abs() * hw + sin.abs() * hh,
-            half_y: sin.abs() * hw + cos.abs() * hh,
-            area: rect.area(),
-            sin,
-            cos,
-        }
-    };
-    let mut order: Vec<usize> = (0..rects.len()).collect();
-    best_first(&mut order, |i| scores[i]);
-    let mut kept: Vec<Prepared> = Vec::new();
-    let mut out = Vec::new();
-    for i in order {
-        let p = prepare(rects[i]);
-        let suppressed = kept.iter().any(|k| {
-            // The overlap is at most the enclosing boxes' overlap and the smaller area,
-            // so IoU <= ub / (A + B - ub). (Inputs are validated finite.)
-            let w = (p.half_x + k.half_x) - (p.rect.cx - k.rect.cx).abs();
-            let h = (p.half_y + k.half_y) - (p.rect.cy - k.rect.cy).abs();
-            if w <= 0.0 || h <= 0.0 {
-                return false;
-            }
-            let w = w.min(2.0 * p.half_x).min(2.0 * k.half_x);
-            let h = h.min(2.0 * p.half_y).min(2.0 * k.half_y);
-            let ub = (w * h).min(p.area).min(k.area);
-            if ub <= threshold * (p.area + k.area - ub) {
-                return false;
-            }
-            // sin and cos of the angle between them, from the cached values.
-            let sin = p.sin * k.cos - p.cos * k.sin;
-            let cos = p.cos * k.cos + p.sin * k.sin;
-            let ub = ub.min(strip_bound(p.rect, k.rect, sin, cos));
-            if ub <= threshold * (p.area + k.area - ub) {
-                return false;
-            }
-            rect_iou(p.rect, k.rect) > threshold
-        });
-        if !suppressed {
-            kept.push(p);
-            out.push(i);
-        }
-    }
-    out
-}
-
-/// An upper bound on the overlap area of two rectangles from their orientations alone
-/// (`sin`, `cos` of the angle between them): each rectangle lies in two strips (widths
-/// `width` and `height`), and two strips of widths `p`, `q` crossing at angle `d` meet in
-/// a parallelogram of area `p q / |sin d|`. Infinite for parallel strips.
-fn strip_bound(a: &GraspRect, b: &GraspRect, sin: f64, cos: f64) -> f64 {
-    let (sin, cos) = (sin.abs(), cos.abs());
-    // Strips across a's opening (width a.height) and b's (width b.height) cross at d;
-    // a strip along one and across the other cross at d + pi/2.
-    let same = (a.height * b.height).min(a.width * b.width);
-    let cross = (a.height * b.width).min(a.width * b.height);
-    let by_sin = if sin > 1e-12 {
-        same / sin
-    } else {
-        f64::INFINITY
-    };
-    let by_cos = if cos > 1e-12 {
-        cross / cos
-    } else {
-        f64::INFINITY
-    };
-    by_sin.min(by_cos)
 }
 
 fn check_detections(
@@ -471,7 +384,7 @@ fn grasp_nms(input: &Input) -> Kept<Option<usize>> {
             continue;
         }
         let scores: Vec<f32> = members.iter().map(|&i| grasp_score[i]).collect();
-        let kept = rotated_nms(
+        let kept = nms_rects(
             &members.iter().map(|&i| &grasps[i].rect).collect::<Vec<_>>(),
             &scores,
             config.grasp_nms_iou,
@@ -916,28 +829,6 @@ mod tests {
     }
 
     proptest::proptest! {
-        /// The cheap bounds never change the result: the same as the geometry crate's
-        /// plain greedy rotated NMS, for dense piles of rectangles at any angle.
-        #[test]
-        fn rotated_nms_matches_plain_nms(
-            rects in proptest::collection::vec(
-                (0.0f64..60.0, 0.0f64..60.0, 2.0f64..50.0, 2.0f64..50.0, -4.0f64..4.0,
-                 0.0f32..1.0),
-                0..40),
-            threshold in 0.0f64..1.0,
-        ) {
-            let rs: Vec<GraspRect> = rects
-                .iter()
-                .map(|&(x, y, w, h, a, _)| GraspRect::new(x, y, w, h, a))
-                .collect();
-            let scores: Vec<f32> = rects.iter().map(|r| r.5).collect();
-            let refs: Vec<&GraspRect> = rs.iter().collect();
-            proptest::prop_assert_eq!(
-                rotated_nms(&refs, &scores, threshold),
-                mtgrasp_geometry::nms_rects(&rs, &scores, threshold)
-            );
-        }
-
         /// Random frames: the scene keeps every invariant the rest of mtgrasp relies on.
         #[test]
         fn random_frames_keep_the_invariants(

@@ -27,7 +27,7 @@ fn ground_truth_grasps_of_a_simulated_pile_come_back_within_5_mm() {
         };
         let pile = generate_pile(&cfg, 11, index).unwrap();
         let cam = pile.state.camera().unwrap();
-        let (k, to_world) = mtgrasp_sim::robot::camera_frames(&cam);
+        let (k, to_world) = mtgrasp_sim::camera::camera_frames(&cam);
         let depth = DepthImage::from_vec(
             cam.intrinsics.width,
             cam.intrinsics.height,

@@ -4,7 +4,10 @@
 //! images, so this crate simulates piles of objects with a real physics engine (rapier3d),
 //! renders them as an RGB-D camera sees them, labels them exactly, and writes VMRD- or
 //! Cornell-layout data sets through `mtgrasp-data`. It is also the world in which the
-//! paper's robot experiments (cluttered, stacking, invisible-target scenes) can be replayed.
+//! paper's robot experiments (cluttered, stacking, invisible-target scenes) are replayed:
+//! the robot, its trials and their table are the crate above, `mtgrasp-closed-loop`, which
+//! builds on [`world::PileWorld`], [`render`], [`labels`] and [`grasp`]; this crate knows
+//! nothing of networks, post-processing or drawing.
 //!
 //! The simulator's unit is a *pile* ([`pile`]): objects on a table, their world state and
 //! their exact labels, written as one sample of a data set. *Scene* means
@@ -63,7 +66,6 @@
 
 mod error;
 
-pub mod bench;
 pub mod camera;
 pub mod grasp;
 pub mod labels;
@@ -73,14 +75,13 @@ pub mod pile;
 pub mod placed;
 pub mod render;
 pub mod rng;
-pub mod robot;
 pub mod shapes;
 pub mod texture;
 pub mod world;
 
-#[cfg(test)]
-mod test_support;
+#[cfg(any(test, feature = "testing"))]
+pub mod test_support;
 
 pub use error::SimError;
-pub use output::{PileReport, Summary, SynthOptions, synthesize};
+pub use output::{PileReport, SynthOptions, SynthSummary, synthesize};
 pub use pile::{GeneratedPile, PileConfig, PileKind, PileState, class_indices, generate_pile};

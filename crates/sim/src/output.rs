@@ -156,7 +156,7 @@ pub struct PileReport {
 
 /// Totals of a run.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct Summary {
+pub struct SynthSummary {
     /// Piles in the data set (stored as `scenes`).
     #[serde(rename = "scenes")]
     pub piles: u64,
@@ -188,7 +188,7 @@ pub struct Summary {
     pub test: u64,
 }
 
-impl Summary {
+impl SynthSummary {
     fn add(&mut self, r: &PileReport) {
         self.piles += 1;
         if r.skipped {
@@ -313,7 +313,7 @@ fn layout_depth(g: &GeneratedPile, format: DatasetFormat) -> Result<DepthImage, 
         for (i, v) in data.iter_mut().enumerate() {
             if *v > 0.0 {
                 let (x, y) = ((i % w) as f32, (i / w) as f32);
-                let (u, t) = ((x - k.cx) / k.fx, (y - k.cy) / k.fy);
+                let (u, t) = ((x - k.cx()) / k.fx(), (y - k.cy()) / k.fy());
                 *v *= (1.0 + u * u + t * t).sqrt();
             }
         }
@@ -545,7 +545,7 @@ pub fn synthesize(
     root: &Path,
     threads: Option<usize>,
     progress: &(dyn Fn(&PileReport) + Sync),
-) -> Result<Summary, SimError> {
+) -> Result<SynthSummary, SimError> {
     opts.validate()?;
     mtgrasp_data::atomic::check_output_folder(root, "the output folder (--out)")?;
     if opts.resume {
@@ -586,7 +586,7 @@ pub fn synthesize(
             .collect::<Result<Vec<_>, SimError>>()
     })?;
     fill_both_sets(opts, &mut reports);
-    let mut summary = Summary::default();
+    let mut summary = SynthSummary::default();
     for r in &reports {
         summary.add(r);
     }
@@ -620,7 +620,7 @@ pub fn synthesize(
     struct RunFile<'a> {
         generator: &'static str,
         options: &'a SynthOptions,
-        summary: &'a Summary,
+        summary: &'a SynthSummary,
     }
     let run = RunFile {
         generator: concat!("mtgrasp-sim ", env!("CARGO_PKG_VERSION")),
@@ -635,7 +635,7 @@ pub fn synthesize(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::camera::Intrinsics;
+    use crate::camera::CameraModel;
     use mtgrasp_data::Dataset;
 
     fn options(format: DatasetFormat, kind: PileKind, piles: u64) -> SynthOptions {
@@ -643,7 +643,7 @@ mod tests {
             kind,
             ..PileConfig::default()
         };
-        pile.camera.intrinsics = Intrinsics::realsense_d435(160, 120);
+        pile.camera.intrinsics = CameraModel::realsense_d435(160, 120);
         pile.labels.min_visible_pixels = 8;
         if format == DatasetFormat::Cornell {
             pile.grasps.negatives_per_object = 3;
@@ -778,7 +778,7 @@ mod tests {
             "{err}"
         );
         let mut other = more.clone();
-        other.pile.camera.intrinsics = Intrinsics::realsense_d435(320, 240);
+        other.pile.camera.intrinsics = CameraModel::realsense_d435(320, 240);
         other.pile.objects = (2, 3);
         let err = synthesize(&other, dir.path(), Some(1), &|_| {})
             .unwrap_err()

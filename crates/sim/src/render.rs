@@ -252,7 +252,7 @@ pub fn render(pile: &PlacedPile, input: &RenderInput) -> Frame {
     let shadows = ShadowCaster::new(pile, light);
     for y in 0..h {
         let row_dir = pix.y_axis * y as f32 + pix.z_axis;
-        let dy2 = (y as f32 - k.cy).powi(2);
+        let dy2 = (y as f32 - k.cy()).powi(2);
         for x in 0..w {
             let i = y * w + x;
             let d = pix.x_axis * x as f32 + row_dir;
@@ -296,7 +296,7 @@ pub fn render(pile: &PlacedPile, input: &RenderInput) -> Frame {
             } else {
                 0.0
             };
-            let r2 = ((x as f32 - k.cx).powi(2) + dy2) * inv_half_diag2;
+            let r2 = ((x as f32 - k.cx()).powi(2) + dy2) * inv_half_diag2;
             let vig = 1.0 - sensor.vignetting * r2;
             let shade = lit.ambient + lit.intensity * diffuse;
             let noise = input.rgb_noise.normal3(i as u64);
@@ -546,7 +546,7 @@ fn sensor_depth(
     let s = input.sensor;
     let noise = input.depth_noise;
     let mut out = vec![0.0f32; w * h];
-    let fx = cam.intrinsics.fx;
+    let fx = cam.intrinsics.fx();
     let [near, far] = s.depth_range;
     for y in 0..h {
         for x in 0..w {
@@ -607,7 +607,7 @@ fn sensor_depth(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::camera::Intrinsics;
+    use crate::camera::CameraModel;
     use crate::library::ObjectModel;
     use crate::test_support::block_with;
     use crate::texture::Material;
@@ -620,7 +620,7 @@ mod tests {
 
     fn frame(models: &[ObjectModel], poses: &[Pose3], sensor: &SensorConfig) -> (Frame, Camera) {
         let cam = Camera::look_at(
-            Intrinsics::realsense_d435(160, 120),
+            CameraModel::realsense_d435(160, 120),
             Vec3::new(0.0, 0.0, 0.5),
             Vec3::ZERO,
             0.0,

@@ -221,7 +221,7 @@ impl PileWorld {
     /// 12 mm grip, 20 rad/s^2 is a rolling resistance coefficient of about 0.01 (rubber on
     /// wood), and a toppling 10 cm block (angular acceleration above 100 rad/s^2) hardly
     /// feels it.
-    pub(crate) fn step(&mut self) {
+    pub fn step(&mut self) {
         self.world.step();
         let loss = self.config.rolling_resistance * self.config.dt;
         if loss <= 0.0 {
@@ -258,29 +258,35 @@ impl PileWorld {
         }
     }
 
-    /// The rapier world (for the robot: its fingers are bodies in it).
-    pub(crate) fn physics_mut(&mut self) -> &mut PhysicsWorld {
+    /// The rapier world (for the robot of `mtgrasp-closed-loop`: its fingers are bodies in
+    /// it).
+    pub fn physics_mut(&mut self) -> &mut PhysicsWorld {
         &mut self.world
     }
 
     /// The rapier world.
-    pub(crate) fn physics(&self) -> &PhysicsWorld {
+    pub fn physics(&self) -> &PhysicsWorld {
         &self.world
     }
 
     /// The body of object `i`.
-    pub(crate) fn body(&self, i: usize) -> RigidBodyHandle {
+    pub fn body(&self, i: usize) -> RigidBodyHandle {
         self.bodies[i]
     }
 
     /// Number of objects given to [`PileWorld::new`] (removed ones included).
-    pub(crate) fn len(&self) -> usize {
+    pub fn len(&self) -> usize {
         self.bodies.len()
+    }
+
+    /// Whether the world was made with no objects.
+    pub fn is_empty(&self) -> bool {
+        self.bodies.is_empty()
     }
 
     /// Removes object `i` and its colliders from the world (a picked object); its pose
     /// reads as the identity afterwards.
-    pub(crate) fn remove_object(&mut self, i: usize) {
+    pub fn remove_object(&mut self, i: usize) {
         self.world.remove_body(self.bodies[i]);
     }
 

@@ -1,6 +1,6 @@
 //! `mtgrasp sim-bench`: the paper's robot experiments (cluttered, stacking, invisible
 //! target) replayed closed-loop in the simulator, for several perception variants side by
-//! side (wiring only: trials, robot and the oracle are `mtgrasp_sim::bench`; the network
+//! side (wiring only: trials, robot and the oracle are `mtgrasp_closed_loop`; the network
 //! is `mtgrasp_infer`).
 
 use anyhow::{Context, bail};
@@ -12,10 +12,10 @@ use mtgrasp_data::image_io::RgbImage;
 use mtgrasp_data::outputs::{OutputPlan, RunFolder, RunFolderRule, check_run_folder};
 use mtgrasp_infer::Predictor;
 use mtgrasp_scene::{PostprocessConfig, Scene};
-use mtgrasp_sim::bench::{
+use mtgrasp_closed_loop::{
     BenchConfig, Journal, Observation, Oracle, Perception, RUN_FILE, RunSettings, StoredTrial,
-    Summary, TRIALS_FILE, Task, TrialRecord, TrialSpec, read_run_file, run_trials, summarise,
-    table_text, trial_specs, write_run_file, write_trials,
+    TRIALS_FILE, Task, TrialRecord, TrialSpec, VariantSummary, read_run_file, run_trials,
+    summarise, table_text, trial_specs, write_run_file, write_trials,
 };
 use mtgrasp_sim::class_indices;
 use std::collections::BTreeMap;
@@ -181,7 +181,7 @@ pub fn run(a: SimBenchArgs) -> anyhow::Result<ExitCode> {
     cfg.seed = a.seed;
     cfg.max_moves = a.max_moves;
     cfg.min_score = a.min_score;
-    cfg.robot.max_opening = a.max_opening;
+    // The one gripper of labels and robot.
     cfg.pile.grasps.gripper.max_opening = a.max_opening;
     if let Some(list) = &a.classes {
         let names: Vec<&str> = list
@@ -342,7 +342,7 @@ pub fn run(a: SimBenchArgs) -> anyhow::Result<ExitCode> {
         );
     }
     let oracle = Oracle {
-        jaw_size: cfg.robot.jaw_size,
+        jaw_size: cfg.gripper().jaw_size,
     };
     let lines: Mutex<BTreeMap<(String, String), String>> = Mutex::new(BTreeMap::new());
     let mut all: Vec<(String, Vec<TrialRecord>)> = Vec::new();
@@ -432,7 +432,7 @@ pub fn run(a: SimBenchArgs) -> anyhow::Result<ExitCode> {
     }
     drop(journal);
     write_trials(&a.out, ordered)?;
-    let summaries: Vec<(String, Summary)> = all
+    let summaries: Vec<(String, VariantSummary)> = all
         .iter()
         .map(|(v, rs)| (v.clone(), summarise(rs)))
         .collect();

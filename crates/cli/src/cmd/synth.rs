@@ -6,7 +6,7 @@ use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use mtgrasp_data::DatasetFormat;
-use mtgrasp_sim::camera::Intrinsics;
+use mtgrasp_sim::camera::CameraModel;
 use mtgrasp_sim::{PileConfig, PileKind, SynthOptions, class_indices, synthesize};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -45,7 +45,7 @@ pub struct SynthArgs {
     /// distribution: its ten classes (the demo's eight and the flat covers notebook and
     /// towel), grasp labels for the robot's 75 mm gripper (4 mm clearance, checked at its
     /// descent depth) and its 320 grasp candidates per object
-    /// (`mtgrasp_sim::bench::BenchConfig::new`). Kind, objects, size and attempts still
+    /// (`mtgrasp_closed_loop::BenchConfig::new`). Kind, objects, size and attempts still
     /// come from their flags.
     #[arg(long, conflicts_with_all = ["classes", "max_opening", "jaw"])]
     pub bench_piles: bool,
@@ -111,7 +111,7 @@ pub fn run(a: SynthArgs) -> anyhow::Result<ExitCode> {
         None => None,
     };
     let mut pile = if a.bench_piles {
-        let mut p = mtgrasp_sim::bench::BenchConfig::new(a.size.0, a.size.1)?.pile;
+        let mut p = mtgrasp_closed_loop::BenchConfig::new(a.size.0, a.size.1)?.pile;
         p.kind = kind;
         p.objects = a.objects;
         p.max_attempts = a.attempts;
@@ -128,7 +128,7 @@ pub fn run(a: SynthArgs) -> anyhow::Result<ExitCode> {
         p.grasps.gripper.jaw_size = a.jaw;
         p
     };
-    pile.camera.intrinsics = Intrinsics::realsense_d435(a.size.0, a.size.1);
+    pile.camera.intrinsics = CameraModel::realsense_d435(a.size.0, a.size.1);
     pile.grasps.negatives_per_object = a.negatives.unwrap_or(match format {
         DatasetFormat::Vmrd => 0,
         DatasetFormat::Cornell => 4,
@@ -311,7 +311,7 @@ mod tests {
         ];
         assert_eq!(run(args(&line)).unwrap(), ExitCode::SUCCESS);
         let ds = mtgrasp_data::Dataset::load(&out).unwrap();
-        let bench = mtgrasp_sim::bench::DEFAULT_CLASSES;
+        let bench = mtgrasp_closed_loop::DEFAULT_CLASSES;
         let mut objects = 0;
         for s in &ds.samples {
             for o in &s.objects {
@@ -320,7 +320,7 @@ mod tests {
             }
         }
         assert!(objects > 6);
-        let cfg = mtgrasp_sim::bench::BenchConfig::new(160, 120).unwrap();
+        let cfg = mtgrasp_closed_loop::BenchConfig::new(160, 120).unwrap();
         assert_eq!(cfg.pile.grasps.gripper.max_opening, 0.075);
         let synth_json = std::fs::read_to_string(out.join("synth.json")).unwrap();
         assert!(synth_json.contains("0.075"), "{synth_json}");

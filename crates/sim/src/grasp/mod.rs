@@ -81,6 +81,19 @@ impl Default for GripperConfig {
 }
 
 impl GripperConfig {
+    /// The paper's Baxter gripper, as the closed-loop bench's robot has it: 75 mm largest
+    /// opening, and the fingertips `grasp_depth` (2 cm) below the seen surface and no
+    /// deeper (`max_grasp_depth` the same), which is where the robot's fingertips go: a
+    /// label's fingers are the robot's. The rest as [`GripperConfig::default`].
+    pub fn baxter() -> Self {
+        Self {
+            max_opening: 0.075,
+            grasp_depth: 0.02,
+            max_grasp_depth: 0.02,
+            ..Self::default()
+        }
+    }
+
     /// Checks the dimensions.
     pub fn validate(&self) -> Result<(), SimError> {
         for (name, v) in [

@@ -36,8 +36,8 @@ pub(super) fn arrange(
     rng: &mut ChaCha8Rng,
 ) -> Result<Arrangement, SimError> {
     let view = camera.centre().z
-        * (camera.intrinsics.width as f32 / (2.0 * camera.intrinsics.fx))
-            .min(camera.intrinsics.height as f32 / (2.0 * camera.intrinsics.fy));
+        * (camera.intrinsics.width as f32 / (2.0 * camera.intrinsics.fx()))
+            .min(camera.intrinsics.height as f32 / (2.0 * camera.intrinsics.fy()));
     let spread = 0.8 * view;
     let pool = cfg.class_pool();
     match kind {

@@ -26,7 +26,7 @@ use config::classes_in_pool;
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::camera::Intrinsics;
+    use crate::camera::CameraModel;
     use crate::grasp::Verdict;
     use crate::labels::is_acyclic;
     use crate::placed::PlacedPile;
@@ -37,7 +37,7 @@ mod tests {
             kind,
             ..PileConfig::default()
         };
-        cfg.camera.intrinsics = Intrinsics::realsense_d435(160, 120);
+        cfg.camera.intrinsics = CameraModel::realsense_d435(160, 120);
         cfg.labels.min_visible_pixels = 8;
         cfg
     }

@@ -3,17 +3,17 @@
 //! [`super`]).
 
 use super::{BenchConfig, Observation, Perception, Task, Truth, fits_gripper};
-use crate::SimError;
-use crate::camera::Camera;
-use crate::grasp::sample_grasps;
-use crate::labels::{LiesOn, relations, visibility};
-use crate::library::ObjectModel;
-use crate::pile::{PileKind, PileState, generate_pile};
-use crate::placed::PlacedPile;
-use crate::render::{Frame, RenderInput, render};
-use crate::rng::{PixelNoise, pile_rng};
+use mtgrasp_sim::SimError;
+use mtgrasp_sim::camera::Camera;
+use mtgrasp_sim::grasp::sample_grasps;
+use mtgrasp_sim::labels::{LiesOn, relations, visibility};
+use mtgrasp_sim::library::ObjectModel;
+use mtgrasp_sim::pile::{PileKind, PileState, generate_pile};
+use mtgrasp_sim::placed::PlacedPile;
+use mtgrasp_sim::render::{Frame, RenderInput, render};
+use mtgrasp_sim::rng::{PixelNoise, pile_rng};
 use crate::robot::{GraspOutcome, GripperCommand, command_from_rect, execute};
-use crate::shapes::PoseRecord;
+use mtgrasp_sim::shapes::PoseRecord;
 use mtgrasp_geometry::camera::GraspPose;
 use mtgrasp_geometry::{BBox, GraspRect};
 use mtgrasp_scene::{ConfidentView, Scene, Target};
@@ -370,7 +370,13 @@ pub fn run_trial(
             }
             continue;
         };
-        let cmd = match command_from_rect(&rect, &frame.sensor_depth, &camera, &cfg.robot) {
+        let cmd = match command_from_rect(
+            &rect,
+            &frame.sensor_depth,
+            &camera,
+            cfg.gripper(),
+            &cfg.robot,
+        ) {
             Ok(c) => c,
             Err(_) => {
                 step.outcome = "no_depth".into();
@@ -385,7 +391,14 @@ pub fn run_trial(
         step.grasp_pose = Some(cmd.1);
         step.command = Some(cmd.0);
         rec.grasps += 1;
-        let e = execute(&models, &poses, &cmd.0, &cfg.robot, &cfg.pile.physics)?;
+        let e = execute(
+            &models,
+            &poses,
+            &cmd.0,
+            cfg.gripper(),
+            &cfg.robot,
+            &cfg.pile.physics,
+        )?;
         step.outcome = match e.outcome {
             GraspOutcome::Lifted => "lifted",
             GraspOutcome::ClosedOnAir => "closed_on_air",

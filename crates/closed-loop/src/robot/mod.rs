@@ -5,8 +5,8 @@
 //!   gripper pose through the depth image, the intrinsics and the camera's pose, with
 //!   [`mtgrasp_geometry::camera::grasp_pose`] (the one conversion the robot service uses
 //!   too): centre from a robust depth statistic over the rectangle, closing axis from its
-//!   angle, opening in metres from its width; the fingertips aim
-//!   [`RobotConfig::descend_depth`] below the seen surface, never below the table.
+//!   angle, opening in metres from its width; the fingertips aim the gripper's
+//!   [`GripperConfig::grasp_depth`] below the seen surface, never below the table.
 //! - [`execute`] (`executor.rs`): the grasp in physics, and what came of it
 //!   ([`Execution`], [`GraspOutcome`]).
 //!
@@ -17,27 +17,20 @@ mod executor;
 
 pub use executor::execute;
 
-use crate::SimError;
-use crate::camera::Camera;
-use crate::grasp::GripperConfig;
+use mtgrasp_sim::SimError;
+use mtgrasp_sim::camera::{Camera, camera_frames};
+use mtgrasp_sim::grasp::GripperConfig;
 use mtgrasp_geometry::GraspRect;
-use mtgrasp_geometry::camera::{DepthView, GraspDepthConfig, GraspPose, Intrinsics, grasp_pose};
-use rapier3d::math::{Mat3, Vec3};
+use mtgrasp_geometry::camera::{DepthView, GraspDepthConfig, GraspPose, grasp_pose};
+use rapier3d::math::Vec3;
 use serde::{Deserialize, Serialize};
 
-/// The gripper and how it moves, metres, seconds, newtons.
+/// How the robot moves, metres, seconds, newtons. Its fingers (largest opening, finger
+/// thickness and length, jaw size) and how far below the seen surface the fingertips aim
+/// (`grasp_depth`) are the labels' gripper, a [`GripperConfig`] passed beside it
+/// ([`GripperConfig::baxter`] is the paper's), so that labels and robot cannot disagree.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RobotConfig {
-    /// Largest opening between the finger pads (the paper's Baxter: 75 mm).
-    pub max_opening: f32,
-    /// Finger thickness along the closing axis.
-    pub finger_thickness: f32,
-    /// Finger pad size across the closing axis (the rectangle's jaw).
-    pub jaw_size: f32,
-    /// Finger length below the palm.
-    pub finger_length: f32,
-    /// How far below the seen surface (the rectangle's depth) the fingertips aim.
-    pub descend_depth: f32,
     /// Lowest fingertip height above the table.
     pub table_clearance: f32,
     /// The fingertips start this far above the highest object.
@@ -66,11 +59,6 @@ pub struct RobotConfig {
 impl Default for RobotConfig {
     fn default() -> Self {
         Self {
-            max_opening: 0.075,
-            finger_thickness: 0.008,
-            jaw_size: 0.02,
-            finger_length: 0.05,
-            descend_depth: 0.02,
             table_clearance: 0.001,
             approach_clearance: 0.01,
             move_step: 0.001,
@@ -87,14 +75,15 @@ impl Default for RobotConfig {
 }
 
 impl RobotConfig {
-    /// Checks the values.
-    pub fn validate(&self) -> Result<(), SimError> {
+    /// Checks the values, and that `gripper`'s fingers and descent are within what the
+    /// robot can move.
+    pub fn validate(&self, gripper: &GripperConfig) -> Result<(), SimError> {
         for (name, v, lo, hi) in [
-            ("max opening", self.max_opening, 0.005, 0.5),
-            ("finger thickness", self.finger_thickness, 0.001, 0.05),
-            ("jaw size", self.jaw_size, 0.002, 0.1),
-            ("finger length", self.finger_length, 0.01, 0.3),
-            ("descend depth", self.descend_depth, 0.0, 0.1),
+            ("max opening", gripper.max_opening, 0.005, 0.5),
+            ("finger thickness", gripper.finger_thickness, 0.001, 0.05),
+            ("jaw size", gripper.jaw_size, 0.002, 0.1),
+            ("finger length", gripper.finger_length, 0.01, 0.3),
+            ("descend depth (grasp depth)", gripper.grasp_depth, 0.0, 0.1),
             ("table clearance", self.table_clearance, 0.0, 0.02),
             ("approach clearance", self.approach_clearance, 0.0, 0.2),
             ("move step", self.move_step, 1e-4, 0.01),
@@ -118,24 +107,6 @@ impl RobotConfig {
             return Err(SimError::invalid("robot hold steps must be at most 10000"));
         }
         Ok(())
-    }
-}
-
-impl RobotConfig {
-    /// The labeller's gripper for this robot: `base` with the robot's largest opening, jaw
-    /// size, finger thickness and finger length, and its descent (the fingertips
-    /// `descend_depth` below the seen surface, no deeper), so that labels and robot share
-    /// the fingers and where they go.
-    pub fn label_gripper(&self, base: GripperConfig) -> GripperConfig {
-        GripperConfig {
-            max_opening: self.max_opening,
-            jaw_size: self.jaw_size,
-            finger_thickness: self.finger_thickness,
-            finger_length: self.finger_length,
-            grasp_depth: self.descend_depth,
-            max_grasp_depth: self.descend_depth,
-            ..base
-        }
     }
 }
 
@@ -189,70 +160,19 @@ impl GripperCommand {
     }
 }
 
-/// The camera as `mtgrasp_geometry::camera` wants it: intrinsics and the camera-to-world
-/// (robot) transform.
-pub fn camera_frames(camera: &Camera) -> (Intrinsics, mtgrasp_geometry::camera::Transform4) {
-    let k = camera.intrinsics;
-    let intr = Intrinsics {
-        fx: f64::from(k.fx),
-        fy: f64::from(k.fy),
-        cx: f64::from(k.cx),
-        cy: f64::from(k.cy),
-    };
-    let r = Mat3::from_quat(camera.pose.rotation);
-    let t = camera.pose.translation;
-    let c = [r.x_axis, r.y_axis, r.z_axis];
-    let mut m = [[0.0f64; 4]; 4];
-    for (row, out) in m.iter_mut().take(3).enumerate() {
-        for (col, axis) in c.iter().enumerate() {
-            out[col] = f64::from(axis[row]);
-        }
-        out[3] = f64::from(t[row]);
-    }
-    m[3][3] = 1.0;
-    // Re-orthonormalise in f64 so that f32 rounding never fails the rigidity check.
-    let (intr, m) = (intr, orthonormal(m));
-    (intr, m)
-}
-
-fn orthonormal(
-    mut m: mtgrasp_geometry::camera::Transform4,
-) -> mtgrasp_geometry::camera::Transform4 {
-    let col = |m: &mtgrasp_geometry::camera::Transform4, j: usize| [m[0][j], m[1][j], m[2][j]];
-    let norm = |v: [f64; 3]| {
-        let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-        [v[0] / l, v[1] / l, v[2] / l]
-    };
-    let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-    let x = norm(col(&m, 0));
-    let y0 = col(&m, 1);
-    let d = dot(x, y0);
-    let y = norm([y0[0] - d * x[0], y0[1] - d * x[1], y0[2] - d * x[2]]);
-    let z = [
-        x[1] * y[2] - x[2] * y[1],
-        x[2] * y[0] - x[0] * y[2],
-        x[0] * y[1] - x[1] * y[0],
-    ];
-    for (j, v) in [x, y, z].into_iter().enumerate() {
-        for (i, vi) in v.into_iter().enumerate() {
-            m[i][j] = vi;
-        }
-    }
-    m
-}
-
 /// The world gripper command of grasp rectangle `rect` (pixels of the frame) seen by
 /// `camera` in the z-depth image `depth` (metres, row-major, 0 = no reading), with the
 /// metric pose it came from. The pose is [`grasp_pose`]'s in the robot (world) frame with
-/// the median depth over the rectangle's central half and the fingertips
-/// `descend_depth` past it. The command is top-down: approach `-z`, the fingertips
-/// `descend_depth` straight below the seen surface point, the pose's closing axis
-/// projected onto the table plane, the tip raised to `table_clearance` when lower; the
-/// opening is clamped to the gripper's.
+/// the median depth over the rectangle's central half and the fingertips the gripper's
+/// `grasp_depth` past it. The command is top-down: approach `-z`, the fingertips
+/// `grasp_depth` straight below the seen surface point, the pose's closing axis
+/// projected onto the table plane, the tip raised to the robot's `table_clearance` when
+/// lower; the opening is clamped to the gripper's.
 pub fn command_from_rect(
     rect: &GraspRect,
     depth: &[f32],
     camera: &Camera,
+    gripper: &GripperConfig,
     robot: &RobotConfig,
 ) -> Result<(GripperCommand, GraspPose), SimError> {
     let (k, to_world) = camera_frames(camera);
@@ -262,7 +182,7 @@ pub fn command_from_rect(
         data: depth,
     };
     let cfg = GraspDepthConfig {
-        depth_offset_m: f64::from(robot.descend_depth),
+        depth_offset_m: f64::from(gripper.grasp_depth),
         ..GraspDepthConfig::default()
     };
     let pose = grasp_pose(rect, &view, &k, &cfg, Some(&to_world))
@@ -274,10 +194,10 @@ pub fn command_from_rect(
     // The simulated robot grasps top-down, as the labels assume: the approach is the
     // world's -z (the camera looks within a few degrees of straight down) and the closing
     // axis the pose's, projected onto the table plane.
-    // The tips go `descend_depth` straight down from the seen surface point (the pose's
+    // The tips go `grasp_depth` straight down from the seen surface point (the pose's
     // position less its offset along the camera's approach), as a top-down gripper moves.
-    let mut p = f(world.position) - f(world.approach) * robot.descend_depth;
-    p.z -= robot.descend_depth;
+    let mut p = f(world.position) - f(world.approach) * gripper.grasp_depth;
+    p.z -= gripper.grasp_depth;
     let x = f(world.closing_axis).with_z(0.0).normalize_or_zero();
     if x == Vec3::ZERO {
         return Err(SimError::invalid("the grasp closes along the vertical"));
@@ -288,7 +208,7 @@ pub fn command_from_rect(
         position: p.to_array(),
         closing: x.to_array(),
         approach: z.to_array(),
-        opening: (pose.opening_m as f32).clamp(0.002, robot.max_opening),
+        opening: (pose.opening_m as f32).clamp(0.002, gripper.max_opening),
     };
     cmd.validate()?;
     Ok((cmd, pose))
@@ -348,70 +268,4 @@ pub struct Execution {
     pub max_displacement: f32,
     /// Physics steps taken.
     pub steps: u32,
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::{PileConfig, PileKind, generate_pile};
-    use mtgrasp_geometry::GraspRect;
-
-    /// The ground-truth grasps of simulated piles, drawn into the image as the labels are
-    /// and converted back by [`grasp_pose`] (the robot service's function) through the
-    /// rendered depth, land on the simulator's 3-D grasp within 5 mm in the table plane
-    /// (measured: 36 grasps, worst 2.7 mm).
-    #[test]
-    fn ground_truth_grasps_convert_back_to_the_simulators_within_5_mm() {
-        let mut checked = 0;
-        let mut worst = 0.0f32;
-        for (kind, index) in [(PileKind::Cluttered, 0), (PileKind::Stacking, 1)] {
-            let cfg = PileConfig {
-                kind,
-                objects: (3, 4),
-                ..PileConfig::default()
-            };
-            let pile = generate_pile(&cfg, 11, index).unwrap();
-            let cam = pile.state.camera().unwrap();
-            let jaw = cfg.grasps.gripper.jaw_size;
-            for g in pile.state.positive_grasps() {
-                if g.kind == crate::grasp::GraspKind::Pinch {
-                    continue; // a pinch's centre is at the sheet's edge, not over it
-                }
-                let Some(corners) = g.image_corners(&cam, jaw) else {
-                    continue;
-                };
-                let rect = GraspRect::from_corners(&corners).unwrap();
-                let (k, to_world) = camera_frames(&cam);
-                let view = DepthView {
-                    width: cam.intrinsics.width as usize,
-                    height: cam.intrinsics.height as usize,
-                    data: &pile.frame.depth,
-                };
-                let Ok(pose) = grasp_pose(
-                    &rect,
-                    &view,
-                    &k,
-                    &GraspDepthConfig::default(),
-                    Some(&to_world),
-                ) else {
-                    continue;
-                };
-                let p = pose.robot.unwrap().position;
-                let d = ((p[0] as f32 - g.centre[0]).powi(2) + (p[1] as f32 - g.centre[1]).powi(2))
-                    .sqrt();
-                worst = worst.max(d);
-                assert!(
-                    d < 0.005,
-                    "grasp of object {} is {:.1} mm off in the table plane",
-                    g.object,
-                    d * 1e3
-                );
-                checked += 1;
-            }
-        }
-        assert!(
-            checked >= 5,
-            "only {checked} grasps checked (worst {worst})"
-        );
-    }
 }

@@ -1,10 +1,18 @@
-//! Raw detections as the network decodes them, before post-processing.
+//! Raw detections as the network decodes them, before post-processing: one
+//! [`ObjectDet`] per object anchor, one [`GraspDet`] per grasp anchor, in image pixels.
+//!
+//! This crate exists so that the two sides of these types need nothing of each other:
+//! the network stack (`mtgrasp-model` decodes its heads into them, and `mtgrasp-onnx`,
+//! `mtgrasp-infer` above it) needs neither post-processing nor drawing, and the
+//! post-processing (`mtgrasp-scene`, which turns them into a scene) needs no tensors. It
+//! holds the types and their scores only; NMS is `mtgrasp-geometry`'s, everything after
+//! it `mtgrasp-scene`'s (which re-exports both types).
 
 use mtgrasp_geometry::{BBox, GraspRect};
 use serde::{Deserialize, Serialize};
 
 /// Index of the largest value (first on ties; NaN never wins); 0 for an empty slice.
-pub(crate) fn argmax(v: &[f32]) -> usize {
+fn argmax(v: &[f32]) -> usize {
     let mut best = 0;
     for (i, &x) in v.iter().enumerate() {
         if x > v[best] || v[best].is_nan() {

@@ -15,9 +15,10 @@ pub struct CellResult {
     pub success: u32,
 }
 
-/// One variant's results.
+/// One perception variant's results over a run (named apart from
+/// `mtgrasp_sim::SynthSummary`, what a data-set run reports).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-pub struct Summary {
+pub struct VariantSummary {
     /// `task -> object count -> cell`.
     pub cells: BTreeMap<Task, BTreeMap<u32, CellResult>>,
     /// Mean moves per trial.
@@ -47,8 +48,8 @@ pub fn paper_reference(task: Task, objects: u32) -> Option<f64> {
 }
 
 /// The summary of one variant's records.
-pub fn summarise(records: &[TrialRecord]) -> Summary {
-    let mut s = Summary::default();
+pub fn summarise(records: &[TrialRecord]) -> VariantSummary {
+    let mut s = VariantSummary::default();
     let (mut moves, mut grasps, mut lifts, mut secs) = (0u64, 0u64, 0u64, 0.0f64);
     for r in records {
         let c = s
@@ -78,7 +79,7 @@ pub fn summarise(records: &[TrialRecord]) -> Summary {
 
 /// The table as text: one column per `(task, objects)` cell, one row per variant, then the
 /// paper's row; moves, grasp success and time per variant below.
-pub fn table_text(variants: &[(String, Summary)]) -> String {
+pub fn table_text(variants: &[(String, VariantSummary)]) -> String {
     let mut cols: Vec<(Task, u32)> = Vec::new();
     for (_, s) in variants {
         for (t, m) in &s.cells {

@@ -11,7 +11,7 @@
 //!   same bytes as a run that was never interrupted (wall times aside).
 
 use super::{BenchConfig, TrialRecord};
-use crate::SimError;
+use mtgrasp_sim::SimError;
 use mtgrasp_data::DataError;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -54,6 +54,8 @@ impl RunSettings {
         other: BTreeMap<String, String>,
     ) -> Self {
         Self {
+            // The name runs were stamped with when the bench lived in mtgrasp-sim, kept so that
+            // earlier runs still resume.
             generator: concat!("mtgrasp-sim ", env!("CARGO_PKG_VERSION")).to_string(),
             config,
             variants,
@@ -97,8 +99,8 @@ impl RunSettings {
         );
         differ(
             "max opening",
-            a.robot.max_opening.to_string(),
-            b.robot.max_opening.to_string(),
+            a.gripper().max_opening.to_string(),
+            b.gripper().max_opening.to_string(),
         );
         let size = |c: &BenchConfig| {
             let i = &c.pile.camera.intrinsics;
@@ -267,7 +269,7 @@ pub fn write_trials<'a>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bench::Task;
+    use crate::Task;
 
     fn record(id: &str, success: bool) -> TrialRecord {
         TrialRecord {

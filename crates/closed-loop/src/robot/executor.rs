@@ -1,7 +1,7 @@
 //! One grasp in physics.
 //!
-//! The two fingers are kinematic rapier bodies (boxes of `finger_thickness` x `jaw_size` x
-//! `finger_length`) in the pile's world; the objects are the pile's dynamic bodies, so
+//! The two fingers are kinematic rapier bodies (boxes of the gripper's `finger_thickness`
+//! x `jaw_size` x `finger_length`) in the pile's world; the objects are the pile's dynamic bodies, so
 //! whatever the fingers do pushes, drags or topples them. The grasp runs in four phases:
 //!
 //! 1. **Descent**: both fingers start open (`opening` apart) above the highest object and
@@ -19,7 +19,7 @@
 //!    cone (`atan` of the smaller of pad and object friction) about the closing axis hold
 //!    it (antipodal; a pad's push is the resultant of its face contacts with the object,
 //!    see [`pad_push`]); so does a pad pressing on a sheet's edge while the other
-//!    rests on its top ([`crate::grasp::is_pinchable`]: a real sheet bends into the
+//!    rests on its top ([`mtgrasp_sim::grasp::is_pinchable`]: a real sheet bends into the
 //!    fingers, which rigid bodies cannot). The hold also needs the grip's friction,
 //!    `2 mu grip_force_n`, to carry the object's weight, else it slips. Rigid bodies
 //!    cannot squeeze, so a held object is carried by the fingers (made kinematic and moved
@@ -30,10 +30,11 @@
 //!    is then removed, the fingers too, and the pile settles again.
 
 use super::{Execution, GraspOutcome, GripperCommand, RobotConfig};
-use crate::SimError;
-use crate::grasp::is_pinchable;
-use crate::library::ObjectModel;
-use crate::world::{PhysicsConfig, PileWorld};
+use mtgrasp_sim::grasp::GripperConfig;
+use mtgrasp_sim::SimError;
+use mtgrasp_sim::grasp::is_pinchable;
+use mtgrasp_sim::library::ObjectModel;
+use mtgrasp_sim::world::{PhysicsConfig, PileWorld};
 use rapier3d::glamx::Quat;
 use rapier3d::math::{Mat3, Pose3, Vec3};
 use rapier3d::parry::query::{self, Contact};
@@ -195,16 +196,18 @@ fn follow_surface(
     down
 }
 
-/// Executes `cmd` on the pile `models` at `poses` (see the module doc): returns what came
-/// of it and the settled poses afterwards. Deterministic.
+/// Executes `cmd` with `gripper`'s fingers moved as `robot` says on the pile `models` at
+/// `poses` (see the module doc): returns what came of it and the settled poses
+/// afterwards. Deterministic.
 pub fn execute(
     models: &[ObjectModel],
     poses: &[Pose3],
     cmd: &GripperCommand,
+    gripper: &GripperConfig,
     robot: &RobotConfig,
     physics: &PhysicsConfig,
 ) -> Result<Execution, SimError> {
-    robot.validate()?;
+    robot.validate(gripper)?;
     cmd.validate()?;
     let phys = PhysicsConfig {
         dt: robot.dt,
@@ -226,11 +229,11 @@ pub fn execute(
     let rot = Quat::from_mat3(&Mat3::from_cols(x, y, z)).normalize();
     let start_z = (top + robot.approach_clearance).max(p.z + 0.005);
     let travel = (start_z - p.z) / -z.z;
-    let opening = cmd.opening.min(robot.max_opening);
+    let opening = cmd.opening.min(gripper.max_opening);
     let shape = Cuboid::new(Vec3::new(
-        robot.finger_thickness * 0.5,
-        robot.jaw_size * 0.5,
-        robot.finger_length * 0.5,
+        gripper.finger_thickness * 0.5,
+        gripper.jaw_size * 0.5,
+        gripper.finger_length * 0.5,
     ));
     let mut f = Fingers {
         start: p - z * travel,
@@ -239,8 +242,8 @@ pub fn execute(
         rot,
         half_open: opening * 0.5,
 
-        thickness: robot.finger_thickness,
-        length: robot.finger_length,
+        thickness: gripper.finger_thickness,
+        length: gripper.finger_length,
         bodies: [RigidBodyHandle::invalid(); 2],
         down: [0.0; 2],
         inward: [0.0; 2],
@@ -462,7 +465,7 @@ pub fn execute(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::test_support::block;
+    use mtgrasp_sim::test_support::block;
 
     fn lone_box() -> (Vec<ObjectModel>, Vec<Pose3>) {
         (
@@ -476,6 +479,7 @@ mod tests {
             models,
             poses,
             &cmd,
+            &GripperConfig::baxter(),
             &RobotConfig::default(),
             &PhysicsConfig::default(),
         )
@@ -514,8 +518,8 @@ mod tests {
 
     #[test]
     fn grasping_the_bottom_of_a_stack_lifts_it_while_covered() {
-        use crate::labels::{LabelConfig, relations};
-        use crate::placed::PlacedPile;
+        use mtgrasp_sim::labels::{LabelConfig, relations};
+        use mtgrasp_sim::placed::PlacedPile;
         let models = vec![block(0.04, 0.02, 0.02), block(0.015, 0.015, 0.01)];
         let poses = vec![
             Pose3::from_translation(Vec3::new(0.0, 0.0, 0.02)),
@@ -537,7 +541,7 @@ mod tests {
 
     #[test]
     fn a_notebook_lying_flat_is_pinched_at_its_edge() {
-        let m = crate::test_support::notebook();
+        let m = mtgrasp_sim::test_support::notebook();
         let (lo, hi) = m.local_aabb();
         assert!(hi.y - lo.y > 0.06, "wider than the gripper");
         let poses = vec![Pose3::from_translation(Vec3::new(0.0, 0.0, -lo.z))];
@@ -560,7 +564,7 @@ mod tests {
     /// A notebook propped up on a block along one long edge, the other on the table, as
     /// covers lie on what they hide: settled poses and the block.
     fn propped_notebook() -> (Vec<ObjectModel>, Vec<Pose3>) {
-        let m = crate::test_support::notebook();
+        let m = mtgrasp_sim::test_support::notebook();
         let (lo, hi) = m.local_aabb();
         let w = hi.y - lo.y;
         let models = vec![block(0.05, 0.005, 0.015), m];
@@ -579,13 +583,13 @@ mod tests {
 
     #[test]
     fn a_notebook_propped_on_a_block_is_pinched_at_either_long_edge() {
-        use crate::grasp::{GripperConfig, Verdict, pinch};
-        use crate::placed::PlacedPile;
+        use mtgrasp_sim::grasp::{Verdict, pinch};
+        use mtgrasp_sim::placed::PlacedPile;
         let (models, poses) = propped_notebook();
         let placed = PlacedPile::new(&models, &poses).unwrap();
         let (lo, hi) = models[1].local_aabb();
         let robot = RobotConfig::default();
-        let g = robot.label_gripper(GripperConfig::default());
+        let g = GripperConfig::baxter();
         // The raised edge (the sheet falls away inward: the finger resting on it climbs
         // while closing) and the edge on the table (the sheet rises inward: the resting
         // finger must follow it down to still touch it when the other pushes the edge).
@@ -594,30 +598,26 @@ mod tests {
             assert_eq!(surface.z > 0.03, raised, "{surface:?}");
             let label = pinch::evaluate(&placed, 1, surface, &g);
             assert_eq!(label.verdict, Verdict::Ok, "{label:?}");
-            // The robot's command for it: tips `descend_depth` below the seen edge.
-            let cmd = GripperCommand::top_down(
-                [
-                    label.centre[0],
-                    label.centre[1],
-                    (label.surface_height - robot.descend_depth).max(robot.table_clearance),
-                ],
-                label.angle,
-                label.opening,
-            );
+            // The robot's command for it: tips `grasp_depth` below the seen edge.
+            let cmd = command_for(&label, &g, &robot);
             let e = run(&models, &poses, cmd);
             assert_eq!(e.outcome, GraspOutcome::Lifted, "raised {raised}: {e:?}");
             assert_eq!(e.lifted, Some(1));
         }
     }
 
-    /// The robot's command for a label: top-down at its centre, the fingertips
-    /// `descend_depth` below the height seen there.
-    fn command_for(label: &crate::grasp::Grasp3d, robot: &RobotConfig) -> GripperCommand {
+    /// The robot's command for a label: top-down at its centre, the fingertips the
+    /// gripper's `grasp_depth` below the height seen there.
+    fn command_for(
+        label: &mtgrasp_sim::grasp::Grasp3d,
+        gripper: &GripperConfig,
+        robot: &RobotConfig,
+    ) -> GripperCommand {
         GripperCommand::top_down(
             [
                 label.centre[0],
                 label.centre[1],
-                (label.surface_height - robot.descend_depth).max(robot.table_clearance),
+                (label.surface_height - gripper.grasp_depth).max(robot.table_clearance),
             ],
             label.angle,
             label.opening,
@@ -626,17 +626,17 @@ mod tests {
 
     #[test]
     fn a_tape_is_lifted_by_its_wall_all_around_the_ring() {
-        use crate::grasp::{GripperConfig, Verdict, evaluate};
-        use crate::placed::PlacedPile;
+        use mtgrasp_sim::grasp::{Verdict, evaluate};
+        use mtgrasp_sim::placed::PlacedPile;
         use mtgrasp_data::{VMRD_CLASSES, class_index};
         let c = class_index(&VMRD_CLASSES, "tape").unwrap();
-        let m = crate::library::generate(c, &mut crate::rng::pile_rng(1, 1, 0, 0)).unwrap();
+        let m = mtgrasp_sim::library::generate(c, &mut mtgrasp_sim::rng::pile_rng(1, 1, 0, 0)).unwrap();
         let (lo, hi) = m.local_aabb();
         let models = vec![m];
         let poses = vec![Pose3::from_translation(Vec3::new(0.0, 0.0, -lo.z))];
         let placed = PlacedPile::new(&models, &poses).unwrap();
         let robot = RobotConfig::default();
-        let g = robot.label_gripper(GripperConfig::default());
+        let g = GripperConfig::baxter();
         // Radial grasps on the wall at 16 places, on and between the ring's 12 segments:
         // the finger in the hole passes the segments' corners a few millimetres away,
         // which must not count as touching them.
@@ -649,22 +649,22 @@ mod tests {
                 .unwrap();
             let label = evaluate(&placed, 0, top, a, &g);
             assert_eq!(label.verdict, Verdict::Ok, "{k}: {label:?}");
-            let e = run(&models, &poses, command_for(&label, &robot));
+            let e = run(&models, &poses, command_for(&label, &g, &robot));
             assert_eq!(e.outcome, GraspOutcome::Lifted, "{k}: {e:?}");
         }
     }
 
     #[test]
     fn an_upright_cup_is_lifted_by_its_wall_all_around() {
-        use crate::grasp::{GripperConfig, Verdict, evaluate};
-        use crate::placed::PlacedPile;
+        use mtgrasp_sim::grasp::{Verdict, evaluate};
+        use mtgrasp_sim::placed::PlacedPile;
         use mtgrasp_data::{VMRD_CLASSES, class_index};
         let c = class_index(&VMRD_CLASSES, "cup").unwrap();
         let robot = RobotConfig::default();
-        let g = robot.label_gripper(GripperConfig::default());
+        let g = GripperConfig::baxter();
         let mut kept = 0;
         for seed in 0..3 {
-            let m = crate::library::generate(c, &mut crate::rng::pile_rng(seed, 2, 0, 0)).unwrap();
+            let m = mtgrasp_sim::library::generate(c, &mut mtgrasp_sim::rng::pile_rng(seed, 2, 0, 0)).unwrap();
             let (lo, hi) = m.local_aabb();
             let models = vec![m];
             let poses = vec![Pose3::from_translation(Vec3::new(0.0, 0.0, -lo.z))];
@@ -684,7 +684,7 @@ mod tests {
                     continue;
                 }
                 kept += 1;
-                let e = run(&models, &poses, command_for(&label, &robot));
+                let e = run(&models, &poses, command_for(&label, &g, &robot));
                 assert_eq!(e.outcome, GraspOutcome::Lifted, "{seed} {k}: {e:?}");
             }
         }
@@ -705,7 +705,7 @@ mod tests {
         let shape = Cuboid::new(Vec3::new(0.004, 0.01, 0.025));
         let col = world.physics().colliders.get(colliders[0].0).unwrap();
         let prediction = 0.0005;
-        let mut rng = crate::rng::pile_rng(5, 0, 0, 0);
+        let mut rng = mtgrasp_sim::rng::pile_rng(5, 0, 0, 0);
         let mut reported = 0;
         for _ in 0..20_000 {
             use rand::RngExt;

@@ -1,12 +1,26 @@
-//! The paper's robot experiments replayed in the simulator: closed-loop target picking
-//! out of cluttered (CS), stacked (SS) and hidden-target (IS) piles.
+//! The closed loop: the paper's robot experiments replayed in the simulator, closed-loop
+//! target picking out of cluttered (CS), stacked (SS) and hidden-target (IS) piles.
+//!
+//! Its one job is the loop around a perception: camera frame in, plan, gripper pose,
+//! grasp in physics, the world changed, again. It leaves the world, the piles, rendering
+//! and labels to `mtgrasp-sim` (which knows nothing of networks or plans), planning to
+//! `mtgrasp-scene`, and the perception itself to whoever plugs one in (the CLI wires the
+//! trained network of `mtgrasp-infer` in as one); it has no tensors.
+//!
+//! - [`robot`]: the simulated gripper, which turns a grasp rectangle into a world pose
+//!   ([`robot::command_from_rect`]) and executes it in the pile's rapier world
+//!   ([`robot::execute`]).
+//! - The bench (this module): tasks ([`Task`]), settings ([`BenchConfig`]), the
+//!   [`Perception`] trait and ground truth as one ([`Oracle`]), trials ([`run_trial`],
+//!   [`run_trials`]), the run's folder ([`Journal`], [`RunSettings`]) and the paper's table
+//!   ([`summarise`], [`table_text`]).
 //!
 //! A trial ([`run_trial`], `trial.rs`) draws a pile and a target from its seed, then loops:
 //! render the RGB-D frame, run a [`Perception`] (the trained model, ground truth
 //! ([`Oracle`]), a baseline; the CLI plugs them in), plan with `mtgrasp_scene`'s
 //! [`mtgrasp_scene::ConfidentView`] (the invisible-target rule included), turn the first
-//! pick's grasp rectangle into a gripper pose ([`crate::robot::command_from_rect`]) and
-//! execute it in physics ([`crate::robot::execute`]), until the target is picked or a
+//! pick's grasp rectangle into a gripper pose ([`robot::command_from_rect`]) and
+//! execute it in physics ([`robot::execute`]), until the target is picked or a
 //! failure rule ends the trial.
 //!
 //! # The tasks
@@ -23,21 +37,24 @@
 //! `max_moves` (10) moves, when the robot lifts an object that it did not mean to (the
 //! object planned is matched to the world by the best box IoU of its detection with the
 //! objects' visible boxes), when the target leaves the table, or when the plan is empty.
-//! "Covered" is read off the world's contact graph ([`crate::labels::relations`]), not
+//! "Covered" is read off the world's contact graph ([`mtgrasp_sim::labels::relations`]), not
 //! off the perception.
 //!
-//! Piles come from [`crate::generate_pile`] with the bench's gripper (labels and robot
+//! Piles come from [`mtgrasp_sim::generate_pile`] with the bench's gripper (labels and robot
 //! share its opening); a drawn pile is redrawn (the next pile index, bounded) when it
 //! did not settle, misses its kind, holds an object that fits the gripper in no
 //! direction and cannot be pinched or grasped across a wall from above (a cup on its
 //! side: [`fits_gripper`]), holds an annotated object without one kept grasp label (VMRD
 //! labels grasps on every object it annotates; a box lying tilted across others can be
 //! wider than the opening along every top-down closing line), or gives no target whose
-//! class is unique in it. The labels' gripper is the robot's: its fingers, its opening
-//! and its descent (`grasp_depth = max_grasp_depth = descend_depth`, so that a label's
-//! fingertips are where the robot's go).
+//! class is unique in it. The labels' gripper is the robot's: one
+//! [`mtgrasp_sim::grasp::GripperConfig`] ([`BenchConfig::gripper`], the pile's) gives the
+//! fingers, the opening and the descent to both (the robot's fingertips go `grasp_depth`
+//! below the seen surface, and the labels' `max_grasp_depth` is the same, so that a
+//! label's fingertips are where the robot's go).
 
 mod journal;
+pub mod robot;
 mod table;
 mod trial;
 
@@ -45,15 +62,15 @@ pub use journal::{
     Journal, RUN_FILE, RunSettings, StoredTrial, TRIALS_FILE, read_run_file, write_run_file,
     write_trials,
 };
-pub use table::{CellResult, Summary, paper_reference, summarise, table_text};
+pub use table::{CellResult, VariantSummary, paper_reference, summarise, table_text};
 pub use trial::{StepRecord, TrialRecord, TrialSpec, run_trial, trial_specs};
 
-use crate::SimError;
-use crate::camera::{Camera, Intrinsics};
-use crate::grasp::{Grasp3d, GraspKind, is_pinchable};
-use crate::labels::{LiesOn, Visibility};
-use crate::pile::{PileConfig, class_indices};
-use crate::render::Frame;
+use mtgrasp_sim::SimError;
+use mtgrasp_sim::camera::{Camera, CameraModel};
+use mtgrasp_sim::grasp::{Grasp3d, GraspKind, GripperConfig, is_pinchable};
+use mtgrasp_sim::labels::{LiesOn, Visibility};
+use mtgrasp_sim::pile::{PileConfig, class_indices};
+use mtgrasp_sim::render::Frame;
 use crate::robot::RobotConfig;
 use mtgrasp_geometry::GraspRect;
 use mtgrasp_scene::{Relation, Scene, SceneGrasp, SceneObject};
@@ -162,10 +179,10 @@ pub struct BenchConfig {
     pub max_failures_in_a_row: u32,
     /// Objects and grasps scoring above this are acted on (the planner's view).
     pub min_score: f32,
-    /// The robot.
+    /// How the robot moves (its fingers are the pile's gripper, [`BenchConfig::gripper`]).
     pub robot: RobotConfig,
-    /// The piles (kind and object count are set per trial; the gripper's opening is the
-    /// robot's).
+    /// The piles (kind and object count are set per trial); its `grasps.gripper` is the
+    /// one gripper of labels and robot.
     pub pile: PileConfig,
     /// Classes a target may have (VMRD names); `None`: any object of the pile.
     #[serde(default)]
@@ -174,15 +191,17 @@ pub struct BenchConfig {
 
 impl BenchConfig {
     /// The defaults at image size `width x height`: 20 trials, 10 moves, 2 failures,
-    /// [`DEFAULT_CLASSES`], the 75 mm gripper.
+    /// [`DEFAULT_CLASSES`], the 75 mm gripper ([`GripperConfig::baxter`]).
     pub fn new(width: u32, height: u32) -> Result<Self, SimError> {
         let robot = RobotConfig::default();
         let mut pile = PileConfig::default();
-        pile.camera.intrinsics = Intrinsics::realsense_d435(width, height);
+        pile.camera.intrinsics = CameraModel::realsense_d435(width, height);
         pile.classes = Some(class_indices(&DEFAULT_CLASSES)?);
-        pile.grasps.gripper = robot.label_gripper(pile.grasps.gripper);
-        // 4 mm free on each side of the object: a 75 mm gripper takes 67 mm objects.
-        pile.grasps.gripper.clearance = 0.004;
+        pile.grasps.gripper = GripperConfig {
+            // 4 mm free on each side of the object: a 75 mm gripper takes 67 mm objects.
+            clearance: 0.004,
+            ..GripperConfig::baxter()
+        };
         // More candidates than the data sets use: the oracle needs a grasp on everything
         // that can be grasped.
         pile.grasps.candidates_per_object = 320;
@@ -232,8 +251,13 @@ impl BenchConfig {
         if !(0.0..=1.0).contains(&self.min_score) {
             return Err(SimError::invalid("min score must be within 0..1"));
         }
-        self.robot.validate()?;
+        self.robot.validate(self.gripper())?;
         self.pile.validate()
+    }
+
+    /// The one gripper of the run: the labels' (`pile.grasps.gripper`) and the robot's.
+    pub fn gripper(&self) -> &GripperConfig {
+        &self.pile.grasps.gripper
     }
 
     /// The `(task, object count)` cells of the run, in table order.
@@ -330,7 +354,7 @@ impl Perception for Oracle {
             let grasp = t
                 .grasps
                 .iter()
-                .filter(|g| g.object == o && g.verdict == crate::grasp::Verdict::Ok)
+                .filter(|g| g.object == o && g.verdict == mtgrasp_sim::grasp::Verdict::Ok)
                 .filter_map(|g| {
                     let corners = g.image_corners(obs.camera, jaw)?;
                     let d = ((g.centre[0] - c[0]).powi(2) + (g.centre[1] - c[1]).powi(2)).sqrt();
@@ -379,7 +403,7 @@ impl Perception for Oracle {
 /// upright cup (across its wall with a finger inside; a cup on its side or upside down is
 /// wider than the gripper every way and offers no wall from above).
 pub fn fits_gripper(
-    model: &crate::library::ObjectModel,
+    model: &mtgrasp_sim::library::ObjectModel,
     pose: &rapier3d::math::Pose3,
     max_opening: f32,
     clearance: f32,
@@ -397,7 +421,7 @@ pub fn fits_gripper(
     e.x.min(e.y) <= max_opening - 2.0 * clearance
 }
 
-/// Runs `specs` in parallel (rayon, `threads` workers, 1 to [`crate::output::MAX_THREADS`],
+/// Runs `specs` in parallel (rayon, `threads` workers, 1 to [`mtgrasp_sim::output::MAX_THREADS`],
 /// default one per CPU; each trial single-threaded, so the records do not depend on the
 /// thread count), handing each record to `finished` the moment its trial ends (from the
 /// worker that ran it: the caller journals it; an error stops the run); `record(spec)`
@@ -412,7 +436,7 @@ pub fn run_trials(
 ) -> Result<Vec<TrialRecord>, SimError> {
     use rayon::prelude::*;
     cfg.validate()?;
-    let max = crate::output::MAX_THREADS;
+    let max = mtgrasp_sim::output::MAX_THREADS;
     if let Some(t) = threads
         && !(1..=max).contains(&t)
     {
@@ -481,7 +505,7 @@ mod tests {
         use rapier3d::glamx::Quat;
         use rapier3d::math::{Pose3, Vec3};
         let c = class_index(&VMRD_CLASSES, "cup").unwrap();
-        let cup = crate::library::generate(c, &mut crate::rng::pile_rng(2, 0, 0, 0)).unwrap();
+        let cup = mtgrasp_sim::library::generate(c, &mut mtgrasp_sim::rng::pile_rng(2, 0, 0, 0)).unwrap();
         let at = |q: Quat| Pose3::from_parts(Vec3::ZERO, q);
         let fits = |q: Quat| fits_gripper(&cup, &at(q), 0.075, 0.004);
         assert!(fits(Quat::IDENTITY));
@@ -496,7 +520,7 @@ mod tests {
         );
         // A tape fits any way (its wall lying flat, its width on its edge).
         let t = class_index(&VMRD_CLASSES, "tape").unwrap();
-        let tape = crate::library::generate(t, &mut crate::rng::pile_rng(2, 0, 0, 0)).unwrap();
+        let tape = mtgrasp_sim::library::generate(t, &mut mtgrasp_sim::rng::pile_rng(2, 0, 0, 0)).unwrap();
         let side = at(Quat::from_rotation_x(std::f32::consts::FRAC_PI_2));
         assert!(fits_gripper(&tape, &side, 0.075, 0.004));
     }
