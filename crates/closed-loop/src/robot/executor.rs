@@ -28,6 +28,10 @@
 //! 4. **Lift**: the fingers (and the held object) rise `lift` straight up, then hold still
 //!    for `hold_steps`; objects lying on the held one ride along or fall. The held object
 //!    is then removed, the fingers too, and the pile settles again.
+//!
+//! Each phase is a stage over one state (`Grasp`, in rapier's pipeline style):
+//! `Grasp::new` puts the fingers above the pile, then `descend`, `close`, `grip`, `lift`
+//! and `settle`, each a function of that state and of what the stage before returned.
 
 use super::{Execution, GraspOutcome, GripperCommand, RobotConfig};
 use mtgrasp_sim::grasp::GripperConfig;
@@ -196,9 +200,354 @@ fn follow_surface(
     down
 }
 
+/// What one grasp's stages share, rapier's pipeline style: the pile's world with the two
+/// fingers in it, the settings, and the physics steps taken. [`execute`] runs the stages
+/// in order ([`Grasp::new`], [`Grasp::descend`], [`Grasp::close`], [`Grasp::grip`],
+/// [`Grasp::lift`], [`Grasp::settle`]); each is a function of this state and what the
+/// stage before returned, readable and testable alone.
+struct Grasp<'a> {
+    models: &'a [ObjectModel],
+    robot: &'a RobotConfig,
+    world: PileWorld,
+    colliders: Vec<(ColliderHandle, usize)>,
+    /// A finger's box.
+    shape: Cuboid,
+    fingers: Fingers,
+    /// How far the fingertips go down along the approach, from their start to the
+    /// commanded tip position.
+    travel: f32,
+    steps: u32,
+}
+
+impl<'a> Grasp<'a> {
+    /// The pile `models` at `poses` in a world of its own, and the two fingers of `gripper`
+    /// open `cmd.opening` apart (at most the gripper's) above the highest object, on the
+    /// command's approach axis.
+    fn new(
+        models: &'a [ObjectModel],
+        poses: &[Pose3],
+        cmd: &GripperCommand,
+        gripper: &GripperConfig,
+        robot: &'a RobotConfig,
+        physics: &PhysicsConfig,
+    ) -> Result<Self, SimError> {
+        let phys = PhysicsConfig {
+            dt: robot.dt,
+            max_steps: physics.max_steps.saturating_mul(2),
+            ..physics.clone()
+        };
+        let mut world = PileWorld::new(models, poses, &phys)?;
+        let colliders = object_colliders(&world);
+        let top = colliders
+            .iter()
+            .filter_map(|&(h, _)| world.physics().colliders.get(h))
+            .map(|c| c.compute_aabb().maxs.z)
+            .fold(0.0f32, f32::max);
+
+        let p = Vec3::from_array(cmd.position);
+        let x = Vec3::from_array(cmd.closing).normalize();
+        let z = Vec3::from_array(cmd.approach).normalize();
+        let y = z.cross(x);
+        let rot = Quat::from_mat3(&Mat3::from_cols(x, y, z)).normalize();
+        let start_z = (top + robot.approach_clearance).max(p.z + 0.005);
+        let travel = (start_z - p.z) / -z.z;
+        let opening = cmd.opening.min(gripper.max_opening);
+        let shape = Cuboid::new(Vec3::new(
+            gripper.finger_thickness * 0.5,
+            gripper.jaw_size * 0.5,
+            gripper.finger_length * 0.5,
+        ));
+        let mut fingers = Fingers {
+            start: p - z * travel,
+            x,
+            z,
+            rot,
+            half_open: opening * 0.5,
+
+            thickness: gripper.finger_thickness,
+            length: gripper.finger_length,
+            bodies: [RigidBodyHandle::invalid(); 2],
+            down: [0.0; 2],
+            inward: [0.0; 2],
+            raise: 0.0,
+        };
+        for i in 0..2 {
+            let pose = fingers.current(i);
+            let w = world.physics_mut();
+            let b = w.insert_body(RigidBodyBuilder::kinematic_position_based().pose(pose));
+            w.insert_collider(
+                ColliderBuilder::cuboid(
+                    shape.half_extents.x,
+                    shape.half_extents.y,
+                    shape.half_extents.z,
+                )
+                .friction(robot.pad_friction),
+                Some(b),
+            );
+            fingers.bodies[i] = b;
+        }
+        Ok(Self {
+            models,
+            robot,
+            world,
+            colliders,
+            shape,
+            fingers,
+            travel,
+            steps: 0,
+        })
+    }
+
+    /// One physics step with the fingers moved to where they are now.
+    fn step(&mut self) {
+        for i in 0..2 {
+            let pose = self.fingers.current(i);
+            if let Some(b) = self.world.physics_mut().bodies.get_mut(self.fingers.bodies[i]) {
+                b.set_next_kinematic_position(pose);
+            }
+        }
+        self.world.step();
+        self.steps += 1;
+    }
+
+    /// Contacts of a finger at `pose` closer than `prediction`.
+    fn contacts(&self, pose: &Pose3, prediction: f32) -> Vec<(usize, Contact)> {
+        contacts(&self.world, &self.colliders, pose, &self.shape, prediction)
+    }
+
+    /// 1. Descent: both fingers move down the approach, `move_step` a physics step, each
+    ///    stopping where it would touch something. Returns which stopped on something
+    ///    (`blocked`).
+    fn descend(&mut self) -> [bool; 2] {
+        let robot = self.robot;
+        let mut blocked = [false; 2];
+        let mut done = [false; 2];
+        let budget = (self.travel / robot.move_step).ceil() as u32 + 2;
+        for _ in 0..budget {
+            for i in 0..2 {
+                if done[i] {
+                    continue;
+                }
+                let cand = (self.fingers.down[i] + robot.move_step).min(self.travel);
+                let pose = self.fingers.pose(i, cand, 0.0);
+                if !self.contacts(&pose, robot.touch_distance).is_empty() {
+                    blocked[i] = true;
+                    done[i] = true;
+                    continue;
+                }
+                self.fingers.down[i] = cand;
+                if cand >= self.travel {
+                    done[i] = true;
+                }
+            }
+            self.step();
+            if done[0] && done[1] {
+                break;
+            }
+        }
+        blocked
+    }
+
+    /// 2. Closing: each finger moves inward, `close_step` a physics step, until its pad
+    ///    face meets an object or the fingers meet; a `blocked` finger follows the surface
+    ///    under it. Returns what each pad met and how squarely it pushes it
+    ///    ([`pad_push`]).
+    fn close(&mut self, blocked: [bool; 2]) -> [Option<(usize, f32)>; 2] {
+        let robot = self.robot;
+        let max_in = self.fingers.half_open;
+        let mut face: [Option<(usize, f32)>; 2] = [None; 2];
+        let mut done = [false; 2];
+        let budget = (max_in / robot.close_step).ceil() as u32 + 2;
+        for _ in 0..budget {
+            for i in 0..2 {
+                if done[i] {
+                    continue;
+                }
+                let f = &self.fingers;
+                let cand = (f.inward[i] + robot.close_step).min(max_in);
+                let pose = f.pose(i, f.down[i], cand);
+                let inward = f.inward_dir(i);
+                let hit = self
+                    .contacts(&pose, robot.touch_distance)
+                    .into_iter()
+                    .map(|(o, c)| (o, c.normal1.dot(inward)))
+                    .filter(|&(_, cos)| cos >= FACE_COS)
+                    .max_by(|a, b| a.1.total_cmp(&b.1));
+                if let Some((o, _)) = hit {
+                    let push = pad_push(&self.world, &self.colliders, &pose, &self.shape, o, inward);
+                    face[i] = Some((o, push));
+                    done[i] = true;
+                    continue;
+                }
+                self.fingers.inward[i] = cand;
+                if blocked[i] {
+                    self.fingers.down[i] = follow_surface(
+                        &self.world,
+                        &self.colliders,
+                        &self.fingers,
+                        i,
+                        &self.shape,
+                        robot,
+                        self.travel,
+                    );
+                }
+                if cand >= max_in {
+                    done[i] = true;
+                }
+            }
+            self.step();
+            if done[0] && done[1] {
+                break;
+            }
+        }
+        face
+    }
+
+    /// 3. Grip: the object held by what the pads met (`face`, from [`Grasp::close`]), or
+    ///    why none is: both pads on one object inside the friction cone, or a pinch of a
+    ///    sheet's edge with the other finger resting on its top; then the grip's friction
+    ///    must carry the object's weight.
+    fn grip(&self, face: [Option<(usize, f32)>; 2]) -> Result<usize, GraspOutcome> {
+        let robot = self.robot;
+        let rests_on = |i: usize, o: usize| {
+            self.contacts(
+                &self.fingers.current(i),
+                robot.touch_distance + robot.move_step,
+            )
+            .iter()
+            .any(|(k, c)| *k == o && c.normal1.dot(self.fingers.z) >= FACE_COS)
+        };
+        let cone = |o: usize| {
+            let mu = robot.pad_friction.min(self.models[o].friction);
+            (mu, 1.0 / (1.0 + mu * mu).sqrt())
+        };
+        let grip: Result<usize, GraspOutcome> = match (face[0], face[1]) {
+            (Some((a, ca)), Some((b, cb))) if a == b => {
+                let (_, cos) = cone(a);
+                if ca >= cos && cb >= cos {
+                    Ok(a)
+                } else {
+                    Err(GraspOutcome::NotAntipodal)
+                }
+            }
+            (Some(_), Some(_)) => Err(GraspOutcome::TwoObjects),
+            (Some((o, c)), None) | (None, Some((o, c))) => {
+                let other = if face[0].is_some() { 1 } else { 0 };
+                if is_pinchable(&self.models[o]) && c >= cone(o).1 && rests_on(other, o) {
+                    Ok(o)
+                } else {
+                    Err(GraspOutcome::OneFinger)
+                }
+            }
+            (None, None) => Err(GraspOutcome::ClosedOnAir),
+        };
+        grip.and_then(|o| {
+            let (mu, _) = cone(o);
+            let mass = self
+                .world
+                .physics()
+                .bodies
+                .get(self.world.body(o))
+                .map_or(f32::INFINITY, |b| b.mass());
+            if mass * 9.81 <= 2.0 * mu * robot.grip_force_n {
+                Ok(o)
+            } else {
+                Err(GraspOutcome::Slipped)
+            }
+        })
+    }
+
+    /// 4. Lift: the fingers, and the held object (made kinematic and carried), rise `lift`
+    ///    straight up and hold still `hold_steps`. Returns the outcome, the object lifted
+    ///    (it rose at least `min_lift`) and the others that rose with it (`carried`).
+    fn lift(
+        &mut self,
+        grip: Result<usize, GraspOutcome>,
+    ) -> (GraspOutcome, Option<usize>, Vec<usize>) {
+        let robot = self.robot;
+        let before: Vec<Pose3> = self.world.poses();
+        let held = grip.ok();
+        if let Some(o) = held {
+            let h = self.world.body(o);
+            if let Some(b) = self.world.physics_mut().bodies.get_mut(h) {
+                b.set_body_type(RigidBodyType::KinematicPositionBased, true);
+            }
+        }
+        let n = (robot.lift / robot.move_step).ceil().max(1.0) as u32;
+        for k in 1..=(n + robot.hold_steps) {
+            self.fingers.raise = robot.lift * (k.min(n) as f32 / n as f32);
+            if let Some(o) = held {
+                let h = self.world.body(o);
+                let mut pose = before[o];
+                pose.translation.z += self.fingers.raise;
+                if let Some(b) = self.world.physics_mut().bodies.get_mut(h) {
+                    b.set_next_kinematic_position(pose);
+                }
+            }
+            self.step();
+        }
+        let after = self.world.poses();
+        let rise = |i: usize| after[i].translation.z - before[i].translation.z;
+        let (outcome, lifted) = match grip {
+            Ok(o) if rise(o) >= robot.min_lift => (GraspOutcome::Lifted, Some(o)),
+            Ok(_) => (GraspOutcome::Slipped, None),
+            Err(e) => (e, None),
+        };
+        let carried: Vec<usize> = (0..self.models.len())
+            .filter(|&i| Some(i) != lifted && rise(i) >= 0.5 * robot.min_lift)
+            .collect();
+        (outcome, lifted, carried)
+    }
+
+    /// 5. The pile settles again without the fingers and the `lifted` object: every
+    ///    object's pose (`None` for the lifted one and those that fell off the table), the
+    ///    objects that fell off, and the largest displacement from `poses` (where the pile
+    ///    was before the grasp) of one left on the table; with the steps taken.
+    fn settle(mut self, poses: &[Pose3], lifted: Option<usize>) -> Settled {
+        if let Some(o) = lifted {
+            self.world.remove_object(o);
+        }
+        for b in self.fingers.bodies {
+            self.world.physics_mut().remove_body(b);
+        }
+        let report = self.world.settle();
+        let steps = self.steps + report.steps;
+        let end = self.world.poses();
+        let mut fell_off = Vec::new();
+        let mut out_poses = Vec::with_capacity(self.models.len());
+        let mut max_displacement = 0.0f32;
+        for (i, p) in end.iter().enumerate() {
+            if Some(i) == lifted {
+                out_poses.push(None);
+            } else if p.translation.z < -0.01 || !p.translation.is_finite() {
+                fell_off.push(i);
+                out_poses.push(None);
+            } else {
+                max_displacement =
+                    max_displacement.max((p.translation - poses[i].translation).length());
+                out_poses.push(Some(*p));
+            }
+        }
+        Settled {
+            poses: out_poses,
+            fell_off,
+            max_displacement,
+            steps,
+        }
+    }
+}
+
+/// What [`Grasp::settle`] leaves.
+struct Settled {
+    poses: Vec<Option<Pose3>>,
+    fell_off: Vec<usize>,
+    max_displacement: f32,
+    steps: u32,
+}
+
 /// Executes `cmd` with `gripper`'s fingers moved as `robot` says on the pile `models` at
 /// `poses` (see the module doc): returns what came of it and the settled poses
-/// afterwards. Deterministic.
+/// afterwards. Deterministic. The phases are [`Grasp`]'s stages.
 pub fn execute(
     models: &[ObjectModel],
     poses: &[Pose3],
@@ -209,256 +558,22 @@ pub fn execute(
 ) -> Result<Execution, SimError> {
     robot.validate(gripper)?;
     cmd.validate()?;
-    let phys = PhysicsConfig {
-        dt: robot.dt,
-        max_steps: physics.max_steps.saturating_mul(2),
-        ..physics.clone()
-    };
-    let mut world = PileWorld::new(models, poses, &phys)?;
-    let colliders = object_colliders(&world);
-    let top = colliders
-        .iter()
-        .filter_map(|&(h, _)| world.physics().colliders.get(h))
-        .map(|c| c.compute_aabb().maxs.z)
-        .fold(0.0f32, f32::max);
-
-    let p = Vec3::from_array(cmd.position);
-    let x = Vec3::from_array(cmd.closing).normalize();
-    let z = Vec3::from_array(cmd.approach).normalize();
-    let y = z.cross(x);
-    let rot = Quat::from_mat3(&Mat3::from_cols(x, y, z)).normalize();
-    let start_z = (top + robot.approach_clearance).max(p.z + 0.005);
-    let travel = (start_z - p.z) / -z.z;
-    let opening = cmd.opening.min(gripper.max_opening);
-    let shape = Cuboid::new(Vec3::new(
-        gripper.finger_thickness * 0.5,
-        gripper.jaw_size * 0.5,
-        gripper.finger_length * 0.5,
-    ));
-    let mut f = Fingers {
-        start: p - z * travel,
-        x,
-        z,
-        rot,
-        half_open: opening * 0.5,
-
-        thickness: gripper.finger_thickness,
-        length: gripper.finger_length,
-        bodies: [RigidBodyHandle::invalid(); 2],
-        down: [0.0; 2],
-        inward: [0.0; 2],
-        raise: 0.0,
-    };
-    for i in 0..2 {
-        let pose = f.current(i);
-        let w = world.physics_mut();
-        let b = w.insert_body(RigidBodyBuilder::kinematic_position_based().pose(pose));
-        w.insert_collider(
-            ColliderBuilder::cuboid(
-                shape.half_extents.x,
-                shape.half_extents.y,
-                shape.half_extents.z,
-            )
-            .friction(robot.pad_friction),
-            Some(b),
-        );
-        f.bodies[i] = b;
-    }
-    let mut steps = 0u32;
-    let step = |world: &mut PileWorld, f: &Fingers, steps: &mut u32| {
-        for i in 0..2 {
-            let pose = f.current(i);
-            if let Some(b) = world.physics_mut().bodies.get_mut(f.bodies[i]) {
-                b.set_next_kinematic_position(pose);
-            }
-        }
-        world.step();
-        *steps += 1;
-    };
-
-    // 1. Descent.
-    let mut blocked = [false; 2];
-    let mut done = [false; 2];
-    let budget = (travel / robot.move_step).ceil() as u32 + 2;
-    for _ in 0..budget {
-        for i in 0..2 {
-            if done[i] {
-                continue;
-            }
-            let cand = (f.down[i] + robot.move_step).min(travel);
-            let pose = f.pose(i, cand, 0.0);
-            if !contacts(&world, &colliders, &pose, &shape, robot.touch_distance).is_empty() {
-                blocked[i] = true;
-                done[i] = true;
-                continue;
-            }
-            f.down[i] = cand;
-            if cand >= travel {
-                done[i] = true;
-            }
-        }
-        step(&mut world, &f, &mut steps);
-        if done[0] && done[1] {
-            break;
-        }
-    }
-
-    // 2. Closing.
-    let max_in = f.half_open;
-    let mut face: [Option<(usize, f32)>; 2] = [None; 2];
-    let mut done = [false; 2];
-    let budget = (max_in / robot.close_step).ceil() as u32 + 2;
-    for _ in 0..budget {
-        for i in 0..2 {
-            if done[i] {
-                continue;
-            }
-            let cand = (f.inward[i] + robot.close_step).min(max_in);
-            let pose = f.pose(i, f.down[i], cand);
-            let inward = f.inward_dir(i);
-            let hit = contacts(&world, &colliders, &pose, &shape, robot.touch_distance)
-                .into_iter()
-                .map(|(o, c)| (o, c.normal1.dot(inward)))
-                .filter(|&(_, cos)| cos >= FACE_COS)
-                .max_by(|a, b| a.1.total_cmp(&b.1));
-            if let Some((o, _)) = hit {
-                face[i] = Some((o, pad_push(&world, &colliders, &pose, &shape, o, inward)));
-                done[i] = true;
-                continue;
-            }
-            f.inward[i] = cand;
-            if blocked[i] {
-                f.down[i] = follow_surface(&world, &colliders, &f, i, &shape, robot, travel);
-            }
-            if cand >= max_in {
-                done[i] = true;
-            }
-        }
-        step(&mut world, &f, &mut steps);
-        if done[0] && done[1] {
-            break;
-        }
-    }
-
-    // 3. Grip.
-    let rests_on = |world: &PileWorld, i: usize, o: usize| {
-        contacts(
-            world,
-            &colliders,
-            &f.current(i),
-            &shape,
-            robot.touch_distance + robot.move_step,
-        )
-        .iter()
-        .any(|(k, c)| *k == o && c.normal1.dot(f.z) >= FACE_COS)
-    };
-    let cone = |o: usize| {
-        let mu = robot.pad_friction.min(models[o].friction);
-        (mu, 1.0 / (1.0 + mu * mu).sqrt())
-    };
-    let touched = [face[0].map(|h| h.0), face[1].map(|h| h.0)];
-    let grip: Result<usize, GraspOutcome> = match (face[0], face[1]) {
-        (Some((a, ca)), Some((b, cb))) if a == b => {
-            let (_, cos) = cone(a);
-            if ca >= cos && cb >= cos {
-                Ok(a)
-            } else {
-                Err(GraspOutcome::NotAntipodal)
-            }
-        }
-        (Some(_), Some(_)) => Err(GraspOutcome::TwoObjects),
-        (Some((o, c)), None) | (None, Some((o, c))) => {
-            let other = if face[0].is_some() { 1 } else { 0 };
-            if is_pinchable(&models[o]) && c >= cone(o).1 && rests_on(&world, other, o) {
-                Ok(o)
-            } else {
-                Err(GraspOutcome::OneFinger)
-            }
-        }
-        (None, None) => Err(GraspOutcome::ClosedOnAir),
-    };
-    let grip = grip.and_then(|o| {
-        let (mu, _) = cone(o);
-        let mass = world
-            .physics()
-            .bodies
-            .get(world.body(o))
-            .map_or(f32::INFINITY, |b| b.mass());
-        if mass * 9.81 <= 2.0 * mu * robot.grip_force_n {
-            Ok(o)
-        } else {
-            Err(GraspOutcome::Slipped)
-        }
-    });
-
-    // 4. Lift.
-    let before: Vec<Pose3> = world.poses();
-    let held = grip.ok();
-    if let Some(o) = held {
-        let h = world.body(o);
-        if let Some(b) = world.physics_mut().bodies.get_mut(h) {
-            b.set_body_type(RigidBodyType::KinematicPositionBased, true);
-        }
-    }
-    let n = (robot.lift / robot.move_step).ceil().max(1.0) as u32;
-    for k in 1..=(n + robot.hold_steps) {
-        f.raise = robot.lift * (k.min(n) as f32 / n as f32);
-        if let Some(o) = held {
-            let h = world.body(o);
-            let mut pose = before[o];
-            pose.translation.z += f.raise;
-            if let Some(b) = world.physics_mut().bodies.get_mut(h) {
-                b.set_next_kinematic_position(pose);
-            }
-        }
-        step(&mut world, &f, &mut steps);
-    }
-    let after = world.poses();
-    let rise = |i: usize| after[i].translation.z - before[i].translation.z;
-    let (outcome, lifted) = match grip {
-        Ok(o) if rise(o) >= robot.min_lift => (GraspOutcome::Lifted, Some(o)),
-        Ok(_) => (GraspOutcome::Slipped, None),
-        Err(e) => (e, None),
-    };
-    let carried: Vec<usize> = (0..models.len())
-        .filter(|&i| Some(i) != lifted && rise(i) >= 0.5 * robot.min_lift)
-        .collect();
-
-    // The pile settles again without the fingers and the lifted object.
-    if let Some(o) = lifted {
-        world.remove_object(o);
-    }
-    for b in f.bodies {
-        world.physics_mut().remove_body(b);
-    }
-    let report = world.settle();
-    steps += report.steps;
-    let end = world.poses();
-    let mut fell_off = Vec::new();
-    let mut out_poses = Vec::with_capacity(models.len());
-    let mut max_displacement = 0.0f32;
-    for (i, p) in end.iter().enumerate() {
-        if Some(i) == lifted {
-            out_poses.push(None);
-        } else if p.translation.z < -0.01 || !p.translation.is_finite() {
-            fell_off.push(i);
-            out_poses.push(None);
-        } else {
-            max_displacement =
-                max_displacement.max((p.translation - poses[i].translation).length());
-            out_poses.push(Some(*p));
-        }
-    }
+    let mut grasp = Grasp::new(models, poses, cmd, gripper, robot, physics)?;
+    let blocked = grasp.descend();
+    let face = grasp.close(blocked);
+    let grip = grasp.grip(face);
+    let (outcome, lifted, carried) = grasp.lift(grip);
+    let settled = grasp.settle(poses, lifted);
     Ok(Execution {
         outcome,
         lifted,
-        touched,
+        touched: face.map(|h| h.map(|h| h.0)),
         blocked,
         carried,
-        poses: out_poses,
-        fell_off,
-        max_displacement,
-        steps,
+        poses: settled.poses,
+        fell_off: settled.fell_off,
+        max_displacement: settled.max_displacement,
+        steps: settled.steps,
     })
 }
 
@@ -500,6 +615,59 @@ mod tests {
         let e = run(&m, &p, cmd);
         assert_ne!(e.outcome, GraspOutcome::Lifted, "{e:?}");
         assert!(e.blocked[0] && e.blocked[1]);
+    }
+
+    #[test]
+    fn the_stages_alone_pick_a_lone_box_across_its_short_side() {
+        let (m, p) = lone_box();
+        let cmd = GripperCommand::top_down([0.0, 0.0, 0.02], std::f32::consts::FRAC_PI_2, 0.056);
+        let (gripper, robot) = (GripperConfig::baxter(), RobotConfig::default());
+        let physics = PhysicsConfig::default();
+        let mut grasp = Grasp::new(&m, &p, &cmd, &gripper, &robot, &physics).unwrap();
+        // Descent: both fingers pass beside the box down to the commanded depth.
+        let blocked = grasp.descend();
+        assert_eq!(blocked, [false; 2]);
+        assert!(grasp.fingers.down.iter().all(|&d| d >= grasp.travel));
+        // Closing: each pad meets one of the box's long faces, pushing straight.
+        let face = grasp.close(blocked);
+        for f in face {
+            let (o, push) = f.unwrap();
+            assert!(o == 0 && push > 0.99, "{face:?}");
+        }
+        // Grip, lift, settle.
+        assert_eq!(grasp.grip(face), Ok(0));
+        let (outcome, lifted, carried) = grasp.lift(Ok(0));
+        assert_eq!((outcome, lifted), (GraspOutcome::Lifted, Some(0)));
+        assert!(carried.is_empty());
+        let steps = grasp.steps;
+        let settled = grasp.settle(&p, lifted);
+        assert_eq!(settled.poses, vec![None]);
+        assert!(settled.fell_off.is_empty() && settled.steps >= steps);
+    }
+
+    #[test]
+    fn the_grip_stage_alone_tells_the_failures_apart() {
+        let (m, p) = lone_box();
+        let cmd = GripperCommand::top_down([0.0, 0.0, 0.02], std::f32::consts::FRAC_PI_2, 0.056);
+        let (gripper, robot) = (GripperConfig::baxter(), RobotConfig::default());
+        let physics = PhysicsConfig::default();
+        let grasp = Grasp::new(&m, &p, &cmd, &gripper, &robot, &physics).unwrap();
+        assert_eq!(grasp.grip([None, None]), Err(GraspOutcome::ClosedOnAir));
+        // A box is not a sheet: one pad on it is not a pinch.
+        assert_eq!(
+            grasp.grip([Some((0, 1.0)), None]),
+            Err(GraspOutcome::OneFinger)
+        );
+        assert_eq!(
+            grasp.grip([Some((0, 1.0)), Some((1, 1.0))]),
+            Err(GraspOutcome::TwoObjects)
+        );
+        // Pushing 60 deg off the closing axis: outside the friction cone (atan 0.5).
+        assert_eq!(
+            grasp.grip([Some((0, 0.5)), Some((0, 1.0))]),
+            Err(GraspOutcome::NotAntipodal)
+        );
+        assert_eq!(grasp.grip([Some((0, 1.0)), Some((0, 1.0))]), Ok(0));
     }
 
     #[test]
