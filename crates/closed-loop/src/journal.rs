@@ -11,8 +11,8 @@
 //!   same bytes as a run that was never interrupted (wall times aside).
 
 use super::{BenchConfig, TrialRecord};
-use mtgrasp_sim::SimError;
 use mtgrasp_data::DataError;
+use mtgrasp_sim::SimError;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::io::Write;

@@ -65,15 +65,15 @@ pub use journal::{
 pub use table::{CellResult, VariantSummary, paper_reference, summarise, table_text};
 pub use trial::{StepRecord, TrialRecord, TrialSpec, run_trial, trial_specs};
 
+use crate::robot::RobotConfig;
+use mtgrasp_geometry::GraspRect;
+use mtgrasp_scene::{Relation, Scene, SceneGrasp, SceneObject};
 use mtgrasp_sim::SimError;
 use mtgrasp_sim::camera::{Camera, CameraModel};
 use mtgrasp_sim::grasp::{Grasp3d, GraspKind, GripperConfig, is_pinchable};
 use mtgrasp_sim::labels::{LiesOn, Visibility};
 use mtgrasp_sim::pile::{PileConfig, class_indices};
 use mtgrasp_sim::render::Frame;
-use crate::robot::RobotConfig;
-use mtgrasp_geometry::GraspRect;
-use mtgrasp_scene::{Relation, Scene, SceneGrasp, SceneObject};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
@@ -505,7 +505,8 @@ mod tests {
         use rapier3d::glamx::Quat;
         use rapier3d::math::{Pose3, Vec3};
         let c = class_index(&VMRD_CLASSES, "cup").unwrap();
-        let cup = mtgrasp_sim::library::generate(c, &mut mtgrasp_sim::rng::pile_rng(2, 0, 0, 0)).unwrap();
+        let cup =
+            mtgrasp_sim::library::generate(c, &mut mtgrasp_sim::rng::pile_rng(2, 0, 0, 0)).unwrap();
         let at = |q: Quat| Pose3::from_parts(Vec3::ZERO, q);
         let fits = |q: Quat| fits_gripper(&cup, &at(q), 0.075, 0.004);
         assert!(fits(Quat::IDENTITY));
@@ -520,7 +521,8 @@ mod tests {
         );
         // A tape fits any way (its wall lying flat, its width on its edge).
         let t = class_index(&VMRD_CLASSES, "tape").unwrap();
-        let tape = mtgrasp_sim::library::generate(t, &mut mtgrasp_sim::rng::pile_rng(2, 0, 0, 0)).unwrap();
+        let tape =
+            mtgrasp_sim::library::generate(t, &mut mtgrasp_sim::rng::pile_rng(2, 0, 0, 0)).unwrap();
         let side = at(Quat::from_rotation_x(std::f32::consts::FRAC_PI_2));
         assert!(fits_gripper(&tape, &side, 0.075, 0.004));
     }

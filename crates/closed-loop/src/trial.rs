@@ -3,6 +3,10 @@
 //! [`super`]).
 
 use super::{BenchConfig, Observation, Perception, Task, Truth, fits_gripper};
+use crate::robot::{GraspOutcome, GripperCommand, command_from_rect, execute};
+use mtgrasp_geometry::camera::GraspPose;
+use mtgrasp_geometry::{BBox, GraspRect};
+use mtgrasp_scene::{ConfidentView, Scene, Target};
 use mtgrasp_sim::SimError;
 use mtgrasp_sim::camera::Camera;
 use mtgrasp_sim::grasp::sample_grasps;
@@ -12,11 +16,7 @@ use mtgrasp_sim::pile::{PileKind, PileState, generate_pile};
 use mtgrasp_sim::placed::PlacedPile;
 use mtgrasp_sim::render::{Frame, RenderInput, render};
 use mtgrasp_sim::rng::{PixelNoise, pile_rng};
-use crate::robot::{GraspOutcome, GripperCommand, command_from_rect, execute};
 use mtgrasp_sim::shapes::PoseRecord;
-use mtgrasp_geometry::camera::GraspPose;
-use mtgrasp_geometry::{BBox, GraspRect};
-use mtgrasp_scene::{ConfidentView, Scene, Target};
 use rand::RngExt;
 use rapier3d::math::Pose3;
 use serde::{Deserialize, Serialize};

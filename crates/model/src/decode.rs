@@ -12,8 +12,8 @@ use crate::input::InputTransform;
 use crate::layout::AnchorLayout;
 use crate::net::HeadOutputs;
 use burn::prelude::*;
-use mtgrasp_geometry::{BBox, GraspRect, wrap_half_pi};
 use mtgrasp_detections::{GraspDet, ObjectDet};
+use mtgrasp_geometry::{BBox, GraspRect, wrap_half_pi};
 
 /// `t_w`, `t_h` are clamped to this before `exp` so that a wild output gives a huge but
 /// finite box (e^20 anchors) instead of infinity.

@@ -20,8 +20,8 @@ use crate::config::{InputMode, ModelConfig, ResizeMode};
 use burn::prelude::*;
 use image::{DynamicImage, RgbImage};
 use mtgrasp_data::DepthImage;
-use mtgrasp_geometry::{BBox, GraspRect, Point};
 use mtgrasp_detections::{GraspDet, ObjectDet};
+use mtgrasp_geometry::{BBox, GraspRect, Point};
 
 /// Grey used for padding, `[0, 1]` scale.
 pub const PAD_COLOUR: f32 = 0.5;

@@ -41,9 +41,9 @@ pub mod postprocess;
 pub mod predictions;
 pub mod scene;
 
-pub use mtgrasp_detections::{GraspDet, ObjectDet};
 pub use error::SceneError;
 pub use graph::{DroppedRelation, Relation, RelationGraph};
+pub use mtgrasp_detections::{GraspDet, ObjectDet};
 pub use plan::{ConfidentView, PickPlan, PickStep, StepReason, Target, plan_pick};
 pub use postprocess::{PairingOverlap, PostprocessConfig, RelationOverlap, postprocess};
 pub use predictions::{

@@ -9,9 +9,9 @@
 
 use crate::SimError;
 use crate::shapes::PoseRecord;
+use mtgrasp_geometry::camera::{self as geo, Intrinsics};
 use rand::RngExt;
 use rapier3d::glamx::Quat;
-use mtgrasp_geometry::camera::{self as geo, Intrinsics};
 use rapier3d::math::{Mat3, Pose3, Vec3};
 use serde::{Deserialize, Serialize};
 
@@ -283,7 +283,11 @@ impl Camera {
             return None;
         }
         let k = self.intrinsics;
-        Some((k.fx() * c.x / c.z + k.cx(), k.fy() * c.y / c.z + k.cy(), c.z))
+        Some((
+            k.fx() * c.x / c.z + k.cx(),
+            k.fy() * c.y / c.z + k.cy(),
+            c.z,
+        ))
     }
 
     /// The stored form.
@@ -335,9 +339,7 @@ pub fn camera_frames(camera: &Camera) -> (Intrinsics, geo::Transform4) {
     (intr, m)
 }
 
-fn orthonormal(
-    mut m: geo::Transform4,
-) -> geo::Transform4 {
+fn orthonormal(mut m: geo::Transform4) -> geo::Transform4 {
     let col = |m: &geo::Transform4, j: usize| [m[0][j], m[1][j], m[2][j]];
     let norm = |v: [f64; 3]| {
         let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();

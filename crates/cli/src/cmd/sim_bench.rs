@@ -6,17 +6,17 @@
 use anyhow::{Context, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
+use mtgrasp_closed_loop::{
+    BenchConfig, Journal, Observation, Oracle, Perception, RUN_FILE, RunSettings, StoredTrial,
+    TRIALS_FILE, Task, TrialRecord, TrialSpec, VariantSummary, read_run_file, run_trials,
+    summarise, table_text, trial_specs, write_run_file, write_trials,
+};
 use mtgrasp_data::DepthImage;
 use mtgrasp_data::atomic::write_atomic_bytes;
 use mtgrasp_data::image_io::RgbImage;
 use mtgrasp_data::outputs::{OutputPlan, RunFolder, RunFolderRule, check_run_folder};
 use mtgrasp_infer::Predictor;
 use mtgrasp_scene::{PostprocessConfig, Scene};
-use mtgrasp_closed_loop::{
-    BenchConfig, Journal, Observation, Oracle, Perception, RUN_FILE, RunSettings, StoredTrial,
-    TRIALS_FILE, Task, TrialRecord, TrialSpec, VariantSummary, read_run_file, run_trials,
-    summarise, table_text, trial_specs, write_run_file, write_trials,
-};
 use mtgrasp_sim::class_indices;
 use std::collections::BTreeMap;
 use std::io::Read;

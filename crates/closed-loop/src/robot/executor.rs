@@ -34,8 +34,8 @@
 //! and `settle`, each a function of that state and of what the stage before returned.
 
 use super::{Execution, GraspOutcome, GripperCommand, RobotConfig};
-use mtgrasp_sim::grasp::GripperConfig;
 use mtgrasp_sim::SimError;
+use mtgrasp_sim::grasp::GripperConfig;
 use mtgrasp_sim::grasp::is_pinchable;
 use mtgrasp_sim::library::ObjectModel;
 use mtgrasp_sim::world::{PhysicsConfig, PileWorld};
@@ -302,7 +302,12 @@ impl<'a> Grasp<'a> {
     fn step(&mut self) {
         for i in 0..2 {
             let pose = self.fingers.current(i);
-            if let Some(b) = self.world.physics_mut().bodies.get_mut(self.fingers.bodies[i]) {
+            if let Some(b) = self
+                .world
+                .physics_mut()
+                .bodies
+                .get_mut(self.fingers.bodies[i])
+            {
                 b.set_next_kinematic_position(pose);
             }
         }
@@ -374,7 +379,8 @@ impl<'a> Grasp<'a> {
                     .filter(|&(_, cos)| cos >= FACE_COS)
                     .max_by(|a, b| a.1.total_cmp(&b.1));
                 if let Some((o, _)) = hit {
-                    let push = pad_push(&self.world, &self.colliders, &pose, &self.shape, o, inward);
+                    let push =
+                        pad_push(&self.world, &self.colliders, &pose, &self.shape, o, inward);
                     face[i] = Some((o, push));
                     done[i] = true;
                     continue;
@@ -794,11 +800,12 @@ mod tests {
 
     #[test]
     fn a_tape_is_lifted_by_its_wall_all_around_the_ring() {
+        use mtgrasp_data::{VMRD_CLASSES, class_index};
         use mtgrasp_sim::grasp::{Verdict, evaluate};
         use mtgrasp_sim::placed::PlacedPile;
-        use mtgrasp_data::{VMRD_CLASSES, class_index};
         let c = class_index(&VMRD_CLASSES, "tape").unwrap();
-        let m = mtgrasp_sim::library::generate(c, &mut mtgrasp_sim::rng::pile_rng(1, 1, 0, 0)).unwrap();
+        let m =
+            mtgrasp_sim::library::generate(c, &mut mtgrasp_sim::rng::pile_rng(1, 1, 0, 0)).unwrap();
         let (lo, hi) = m.local_aabb();
         let models = vec![m];
         let poses = vec![Pose3::from_translation(Vec3::new(0.0, 0.0, -lo.z))];
@@ -824,15 +831,17 @@ mod tests {
 
     #[test]
     fn an_upright_cup_is_lifted_by_its_wall_all_around() {
+        use mtgrasp_data::{VMRD_CLASSES, class_index};
         use mtgrasp_sim::grasp::{Verdict, evaluate};
         use mtgrasp_sim::placed::PlacedPile;
-        use mtgrasp_data::{VMRD_CLASSES, class_index};
         let c = class_index(&VMRD_CLASSES, "cup").unwrap();
         let robot = RobotConfig::default();
         let g = GripperConfig::baxter();
         let mut kept = 0;
         for seed in 0..3 {
-            let m = mtgrasp_sim::library::generate(c, &mut mtgrasp_sim::rng::pile_rng(seed, 2, 0, 0)).unwrap();
+            let m =
+                mtgrasp_sim::library::generate(c, &mut mtgrasp_sim::rng::pile_rng(seed, 2, 0, 0))
+                    .unwrap();
             let (lo, hi) = m.local_aabb();
             let models = vec![m];
             let poses = vec![Pose3::from_translation(Vec3::new(0.0, 0.0, -lo.z))];

@@ -17,11 +17,11 @@ mod executor;
 
 pub use executor::execute;
 
+use mtgrasp_geometry::GraspRect;
+use mtgrasp_geometry::camera::{DepthView, GraspDepthConfig, GraspPose, grasp_pose};
 use mtgrasp_sim::SimError;
 use mtgrasp_sim::camera::{Camera, camera_frames};
 use mtgrasp_sim::grasp::GripperConfig;
-use mtgrasp_geometry::GraspRect;
-use mtgrasp_geometry::camera::{DepthView, GraspDepthConfig, GraspPose, grasp_pose};
 use rapier3d::math::Vec3;
 use serde::{Deserialize, Serialize};
 
