@@ -6,7 +6,7 @@ use super::{BenchConfig, Observation, Perception, Task, Truth, fits_gripper};
 use crate::robot::{GraspOutcome, GripperCommand, command_from_rect, execute};
 use mtgrasp_geometry::camera::GraspPose;
 use mtgrasp_geometry::{BBox, GraspRect};
-use mtgrasp_scene::{ConfidentView, Scene, Target};
+use mtgrasp_scene::{ConfidentView, PickPlan, Scene, Target};
 use mtgrasp_sim::SimError;
 use mtgrasp_sim::camera::Camera;
 use mtgrasp_sim::grasp::sample_grasps;
@@ -244,7 +244,8 @@ impl TrialWorld {
 }
 
 /// Runs one trial with `perception`. With `record`, every step's annotated picture and
-/// world state are written there.
+/// world state are written there. The loop's stages are [`Trial`]'s: one move is
+/// `observe`, `plan`, `act` and `judge`.
 pub fn run_trial(
     cfg: &BenchConfig,
     spec: &TrialSpec,
@@ -252,80 +253,208 @@ pub fn run_trial(
     record: Option<&Path>,
 ) -> Result<TrialRecord, SimError> {
     let t0 = Instant::now();
-    let (state, pile_index, target) = draw_pile(cfg, spec)?;
-    let camera: Camera = state.camera()?;
-    let mut world = TrialWorld {
-        models: state.models(),
-        poses: state.poses()?.into_iter().map(Some).collect(),
-    };
-    let target_class = state.objects[target].class_name.clone();
-    let mut rec = TrialRecord {
-        id: spec.id.clone(),
-        variant: perception.name().to_string(),
-        seed: cfg.seed,
-        task: spec.task,
-        objects: spec.objects,
-        pile_index,
-        target,
-        target_class: target_class.clone(),
-        classes: state.objects.iter().map(|o| o.class_name.clone()).collect(),
-        steps: Vec::new(),
-        moves: 0,
-        grasps: 0,
-        lifts: 0,
-        success: false,
-        failure: None,
-        seconds: 0.0,
-    };
-    if let Some(dir) = record {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| SimError::invalid(format!("{}: {e}", dir.display())))?;
-    }
-    let mut fails_in_a_row = 0u32;
-    let mut last_seen: Option<BBox> = None;
-    let mut step_no = 0u32;
-    let failure: Option<String> = loop {
-        if rec.moves >= cfg.max_moves {
-            break Some(format!("motion budget of {} moves spent", cfg.max_moves));
+    let mut trial = Trial::start(cfg, spec, perception, record)?;
+    let failure = loop {
+        if let Next::End(failure) = trial.next_move()? {
+            break failure;
         }
-        let present = world.present();
-        let Some(t_local) = present.iter().position(|&i| i == target) else {
-            break Some("the target left the table".into());
+    };
+    trial.finish(failure, t0)
+}
+
+/// What a trial's stages share, rapier's pipeline style: the settings, the pile and its
+/// world between moves, the record so far and the loop's counters. Each stage is a
+/// function of this state and of what the stage before returned.
+struct Trial<'a> {
+    cfg: &'a BenchConfig,
+    spec: &'a TrialSpec,
+    perception: &'a dyn Perception,
+    record: Option<&'a Path>,
+    /// The pile drawn (its camera, light, table and sensor stay for the whole trial).
+    state: PileState,
+    camera: Camera,
+    world: TrialWorld,
+    pile_index: u64,
+    /// The target's pile index and class.
+    target: usize,
+    target_class: String,
+    rec: TrialRecord,
+    fails_in_a_row: u32,
+    /// The target's box the last time it was seen (the invisible-target rule uses it).
+    last_seen: Option<BBox>,
+    step_no: u32,
+}
+
+/// Whether a trial goes on after a move.
+#[derive(Debug, PartialEq)]
+enum Next {
+    /// Another move.
+    Move,
+    /// The trial ends: `None` a success, else why it failed.
+    End(Option<String>),
+}
+
+/// One frame of the objects still on the table ([`Trial::observe`]).
+struct Seen {
+    /// Pile indices of the objects on the table; the others are in that order.
+    present: Vec<usize>,
+    models: Vec<ObjectModel>,
+    poses: Vec<Pose3>,
+    frame: Frame,
+    truth: Truth,
+    /// Whether something lies on the target (the world's contact graph).
+    target_covered: bool,
+}
+
+/// What a move did ([`Trial::act`]).
+enum Move {
+    /// The plan was empty.
+    NothingToPick,
+    /// The first pick had no grasp, or no depth under its grasp: nothing executed.
+    NotExecuted,
+    /// A grasp was executed.
+    Executed {
+        /// The object the pick was meant for (pile index).
+        intended: Option<usize>,
+        /// The object lifted (pile index).
+        lifted: Option<usize>,
+        outcome: GraspOutcome,
+    },
+}
+
+impl<'a> Trial<'a> {
+    /// Draws the pile and the target of `spec` and starts the record.
+    fn start(
+        cfg: &'a BenchConfig,
+        spec: &'a TrialSpec,
+        perception: &'a dyn Perception,
+        record: Option<&'a Path>,
+    ) -> Result<Self, SimError> {
+        let (state, pile_index, target) = draw_pile(cfg, spec)?;
+        let camera: Camera = state.camera()?;
+        let world = TrialWorld {
+            models: state.models(),
+            poses: state.poses()?.into_iter().map(Some).collect(),
         };
-        let models: Vec<ObjectModel> = present.iter().map(|&i| world.models[i].clone()).collect();
-        let poses: Vec<Pose3> = present.iter().filter_map(|&i| world.poses[i]).collect();
+        let target_class = state.objects[target].class_name.clone();
+        let rec = TrialRecord {
+            id: spec.id.clone(),
+            variant: perception.name().to_string(),
+            seed: cfg.seed,
+            task: spec.task,
+            objects: spec.objects,
+            pile_index,
+            target,
+            target_class: target_class.clone(),
+            classes: state.objects.iter().map(|o| o.class_name.clone()).collect(),
+            steps: Vec::new(),
+            moves: 0,
+            grasps: 0,
+            lifts: 0,
+            success: false,
+            failure: None,
+            seconds: 0.0,
+        };
+        if let Some(dir) = record {
+            std::fs::create_dir_all(dir)
+                .map_err(|e| SimError::invalid(format!("{}: {e}", dir.display())))?;
+        }
+        Ok(Self {
+            cfg,
+            spec,
+            perception,
+            record,
+            state,
+            camera,
+            world,
+            pile_index,
+            target,
+            target_class,
+            rec,
+            fails_in_a_row: 0,
+            last_seen: None,
+            step_no: 0,
+        })
+    }
+
+    /// One move: [`Trial::observe`], [`Trial::plan`], [`Trial::act`], [`Trial::judge`];
+    /// the motion budget and the target leaving the table end the trial first.
+    fn next_move(&mut self) -> Result<Next, SimError> {
+        if self.rec.moves >= self.cfg.max_moves {
+            let why = format!("motion budget of {} moves spent", self.cfg.max_moves);
+            return Ok(Next::End(Some(why)));
+        }
+        let Some(seen) = self.observe()? else {
+            return Ok(Next::End(Some("the target left the table".into())));
+        };
+        let (confident, plan, mut step) = self.plan(&seen)?;
+        let done = self.act(&seen, &confident, &plan, &mut step)?;
+        Ok(self.judge(step, done, seen.target_covered))
+    }
+
+    /// Renders the objects still on the table and what is true of them; `None` when the
+    /// target is no longer among them.
+    fn observe(&self) -> Result<Option<Seen>, SimError> {
+        let present = self.world.present();
+        let Some(t_local) = present.iter().position(|&i| i == self.target) else {
+            return Ok(None);
+        };
+        let w = &self.world;
+        let models: Vec<ObjectModel> = present.iter().map(|&i| w.models[i].clone()).collect();
+        let poses: Vec<Pose3> = present.iter().filter_map(|&i| w.poses[i]).collect();
         let placed = PlacedPile::new(&models, &poses)?;
+        let (seed, pile, step) = (self.cfg.seed, self.pile_index, self.step_no);
         let input = RenderInput {
-            camera: &camera,
-            lighting: &state.lighting,
-            table: &state.table,
-            sensor: &state.sensor,
-            rgb_noise: PixelNoise::new(cfg.seed, pile_index, 1000 + 2 * step_no, 1),
-            depth_noise: PixelNoise::new(cfg.seed, pile_index, 1001 + 2 * step_no, 2),
+            camera: &self.camera,
+            lighting: &self.state.lighting,
+            table: &self.state.table,
+            sensor: &self.state.sensor,
+            rgb_noise: PixelNoise::new(seed, pile, 1000 + 2 * step, 1),
+            depth_noise: PixelNoise::new(seed, pile, 1001 + 2 * step, 2),
         };
         let frame = render(&placed, &input);
         let truth = truth_of(
-            cfg, &placed, &frame, &camera, perception, pile_index, step_no,
+            self.cfg,
+            &placed,
+            &frame,
+            &self.camera,
+            self.perception,
+            pile,
+            step,
         );
+        let target_covered = !above(&truth.relations, t_local).is_empty();
+        Ok(Some(Seen {
+            present,
+            models,
+            poses,
+            frame,
+            truth,
+            target_covered,
+        }))
+    }
+
+    /// Perceives `seen`'s frame, plans the picks that reach the target and starts the
+    /// move's record (written, with the frame, for a recorded trial). Returns the
+    /// confident part of the scene (what the plan's indices refer to), the plan and the
+    /// step record.
+    fn plan(&mut self, seen: &Seen) -> Result<(Scene, PickPlan, StepRecord), SimError> {
         let obs = Observation {
-            frame: &frame,
-            camera: &camera,
-            truth: &truth,
+            frame: &seen.frame,
+            camera: &self.camera,
+            truth: &seen.truth,
         };
-        let scene = perception
+        let name = self.perception.name();
+        let scene = self
+            .perception
             .perceive(&obs)
-            .map_err(|e| SimError::invalid(format!("perception {}: {e}", perception.name())))?;
-        let view = ConfidentView::new(&scene, cfg.min_score)
+            .map_err(|e| SimError::invalid(format!("perception {name}: {e}")))?;
+        let view = ConfidentView::new(&scene, self.cfg.min_score)
             .map_err(|e| SimError::invalid(e.to_string()))?;
+        let target = Target::Class(self.target_class.clone());
         let plan = view
-            .plan(
-                &spec.id,
-                &Target::Class(target_class.clone()),
-                last_seen.as_ref(),
-            )
+            .plan(&self.spec.id, &target, self.last_seen.as_ref())
             .map_err(|e| SimError::invalid(e.to_string()))?;
-        let covered = !above(&truth.relations, t_local).is_empty();
-        let mut step = StepRecord {
+        let step = StepRecord {
             detections: view.scene.objects.len(),
             classes: view.scene.objects.iter().map(|o| o.class.clone()).collect(),
             relations: view.scene.relations.len(),
@@ -333,7 +462,7 @@ pub fn run_trial(
             plan: plan.steps.iter().map(|s| s.class.clone()).collect(),
             reason: plan.steps.first().map(|s| s.reason.describe().to_string()),
             intended: None,
-            target_covered: covered,
+            target_covered: seen.target_covered,
             grasp_pose: None,
             command: None,
             outcome: String::new(),
@@ -343,62 +472,61 @@ pub fn run_trial(
             displacement: 0.0,
         };
         if let Some(t) = plan.target_object {
-            last_seen = Some(view.scene.objects[t].bbox);
+            self.last_seen = Some(view.scene.objects[t].bbox);
         }
-        if let Some(dir) = record {
-            write_step(dir, step_no, &frame, &view.scene, &plan, &present, &world)?;
+        if let Some(dir) = self.record {
+            let (frame, present) = (&seen.frame, &seen.present);
+            write_step(
+                dir,
+                self.step_no,
+                frame,
+                &view.scene,
+                &plan,
+                present,
+                &self.world,
+            )?;
         }
-        step_no += 1;
+        self.step_no += 1;
+        Ok((view.scene, plan, step))
+    }
+
+    /// Acts on the plan's first pick: matches it to a world object, turns its grasp into a
+    /// gripper command and executes it in physics, recording each in `step`; the world
+    /// takes the poses the pile settled in.
+    fn act(
+        &mut self,
+        seen: &Seen,
+        confident: &Scene,
+        plan: &PickPlan,
+        step: &mut StepRecord,
+    ) -> Result<Move, SimError> {
+        let cfg = self.cfg;
         let Some(first) = plan.steps.first() else {
             step.outcome = "nothing_to_pick".into();
-            rec.steps.push(step);
-            break Some("the plan is empty".into());
+            return Ok(Move::NothingToPick);
         };
-        let det_box = view.scene.objects[first.object].bbox;
-        let intended = match_object(&truth, &det_box).map(|l| present[l]);
+        let det_box = confident.objects[first.object].bbox;
+        let intended = match_object(&seen.truth, &det_box).map(|l| seen.present[l]);
         step.intended = intended;
-        rec.moves += 1;
+        self.rec.moves += 1;
         let rect = first.grasp.and_then(|c| {
             GraspRect::from_corners(&c.map(|p| mtgrasp_geometry::Point::new(p[0], p[1]))).ok()
         });
         let Some(rect) = rect else {
             step.outcome = "no_grasp".into();
-            rec.steps.push(step);
-            fails_in_a_row += 1;
-            if fails_in_a_row >= cfg.max_failures_in_a_row {
-                break Some(format!("{fails_in_a_row} failed grasps in a row"));
-            }
-            continue;
+            return Ok(Move::NotExecuted);
         };
-        let cmd = match command_from_rect(
-            &rect,
-            &frame.sensor_depth,
-            &camera,
-            cfg.gripper(),
-            &cfg.robot,
-        ) {
-            Ok(c) => c,
-            Err(_) => {
-                step.outcome = "no_depth".into();
-                rec.steps.push(step);
-                fails_in_a_row += 1;
-                if fails_in_a_row >= cfg.max_failures_in_a_row {
-                    break Some(format!("{fails_in_a_row} failed grasps in a row"));
-                }
-                continue;
-            }
+        let depth = &seen.frame.sensor_depth;
+        let (gripper, robot) = (cfg.gripper(), &cfg.robot);
+        let Ok((cmd, pose)) = command_from_rect(&rect, depth, &self.camera, gripper, robot) else {
+            step.outcome = "no_depth".into();
+            return Ok(Move::NotExecuted);
         };
-        step.grasp_pose = Some(cmd.1);
-        step.command = Some(cmd.0);
-        rec.grasps += 1;
-        let e = execute(
-            &models,
-            &poses,
-            &cmd.0,
-            cfg.gripper(),
-            &cfg.robot,
-            &cfg.pile.physics,
-        )?;
+        step.grasp_pose = Some(pose);
+        step.command = Some(cmd);
+        self.rec.grasps += 1;
+        let physics = &cfg.pile.physics;
+        let e = execute(&seen.models, &seen.poses, &cmd, gripper, robot, physics)?;
         step.outcome = match e.outcome {
             GraspOutcome::Lifted => "lifted",
             GraspOutcome::ClosedOnAir => "closed_on_air",
@@ -408,66 +536,96 @@ pub fn run_trial(
             GraspOutcome::Slipped => "slipped",
         }
         .into();
-        step.touched = e.touched.map(|t| t.map(|l| present[l]));
+        step.touched = e.touched.map(|t| t.map(|l| seen.present[l]));
         step.displacement = e.max_displacement;
         step.blocked = e.blocked;
-        let lifted = e.lifted.map(|l| present[l]);
+        let lifted = e.lifted.map(|l| seen.present[l]);
         step.lifted = lifted;
         for (l, p) in e.poses.iter().enumerate() {
-            world.poses[present[l]] = *p;
+            self.world.poses[seen.present[l]] = *p;
         }
-        rec.steps.push(step);
-        match lifted {
-            Some(o) => {
-                rec.lifts += 1;
-                fails_in_a_row = 0;
-                if Some(o) != intended {
-                    break Some(format!(
-                        "lifted {} (object {o}), which it did not mean to",
-                        world.models[o].class_name()
-                    ));
-                }
-                if o == target {
-                    if covered {
-                        break Some("grasped the target while something lay on it".into());
-                    }
-                    if spec.task == Task::Cs
-                        && rec
-                            .steps
-                            .iter()
-                            .filter(|s| s.intended == Some(target))
-                            .count()
-                            > 1
-                    {
-                        break Some("the target was not picked on the first try".into());
-                    }
-                    break None;
-                }
-            }
-            None => {
-                fails_in_a_row += 1;
-                if spec.task == Task::Cs && intended == Some(target) {
-                    break Some(format!(
-                        "the first grasp of the target failed ({})",
-                        e.outcome.describe()
-                    ));
-                }
-                if fails_in_a_row >= cfg.max_failures_in_a_row {
-                    break Some(format!("{fails_in_a_row} failed grasps in a row"));
-                }
-            }
-        }
-    };
-    rec.success = failure.is_none();
-    rec.failure = failure;
-    rec.seconds = t0.elapsed().as_secs_f64();
-    if let Some(dir) = record {
-        let text =
-            serde_json::to_string_pretty(&rec).map_err(|e| SimError::invalid(e.to_string()))?;
-        std::fs::write(dir.join("trial.json"), text)
-            .map_err(|e| SimError::invalid(format!("{}: {e}", dir.display())))?;
+        Ok(Move::Executed {
+            intended,
+            lifted,
+            outcome: e.outcome,
+        })
     }
-    Ok(rec)
+
+    /// The trial's rules after a move (the crate doc): records `step` and says whether the
+    /// trial goes on. `covered`: whether something lay on the target before the move.
+    fn judge(&mut self, step: StepRecord, done: Move, covered: bool) -> Next {
+        self.rec.steps.push(step);
+        let max = self.cfg.max_failures_in_a_row;
+        let in_a_row = |n: u32| Next::End(Some(format!("{n} failed grasps in a row")));
+        let cs = self.spec.task == Task::Cs;
+        match done {
+            Move::NothingToPick => Next::End(Some("the plan is empty".into())),
+            Move::NotExecuted => {
+                self.fails_in_a_row += 1;
+                if self.fails_in_a_row >= max {
+                    return in_a_row(self.fails_in_a_row);
+                }
+                Next::Move
+            }
+            Move::Executed {
+                intended,
+                lifted: Some(o),
+                ..
+            } => {
+                self.rec.lifts += 1;
+                self.fails_in_a_row = 0;
+                if Some(o) != intended {
+                    return Next::End(Some(format!(
+                        "lifted {} (object {o}), which it did not mean to",
+                        self.world.models[o].class_name()
+                    )));
+                }
+                if o != self.target {
+                    return Next::Move;
+                }
+                if covered {
+                    return Next::End(Some("grasped the target while something lay on it".into()));
+                }
+                let tries = self.rec.steps.iter();
+                if cs && tries.filter(|s| s.intended == Some(self.target)).count() > 1 {
+                    return Next::End(Some("the target was not picked on the first try".into()));
+                }
+                Next::End(None)
+            }
+            Move::Executed {
+                intended,
+                lifted: None,
+                outcome,
+            } => {
+                self.fails_in_a_row += 1;
+                if cs && intended == Some(self.target) {
+                    return Next::End(Some(format!(
+                        "the first grasp of the target failed ({})",
+                        outcome.describe()
+                    )));
+                }
+                if self.fails_in_a_row >= max {
+                    return in_a_row(self.fails_in_a_row);
+                }
+                Next::Move
+            }
+        }
+    }
+
+    /// The record, with the outcome and the wall time since `t0` (written as `trial.json`
+    /// for a recorded trial).
+    fn finish(mut self, failure: Option<String>, t0: Instant) -> Result<TrialRecord, SimError> {
+        self.rec.success = failure.is_none();
+        self.rec.failure = failure;
+        self.rec.seconds = t0.elapsed().as_secs_f64();
+        if let Some(dir) = self.record {
+            let text = serde_json::to_string_pretty(&self.rec)
+                .map_err(|e| SimError::invalid(e.to_string()))?;
+            std::fs::write(dir.join("trial.json"), text)
+                .map_err(|e| SimError::invalid(format!("{}: {e}", dir.display())))?;
+        }
+        Ok(self.rec)
+    }
 }
 
 /// The ground truth of the current frame.
@@ -530,7 +688,7 @@ fn write_step(
     k: u32,
     frame: &Frame,
     scene: &Scene,
-    plan: &mtgrasp_scene::PickPlan,
+    plan: &PickPlan,
     present: &[usize],
     world: &TrialWorld,
 ) -> Result<(), SimError> {
@@ -562,4 +720,86 @@ fn write_step(
     let text =
         serde_json::to_string_pretty(&objects).map_err(|e| SimError::invalid(e.to_string()))?;
     std::fs::write(dir.join(format!("step-{k:02}.world.json")), text).map_err(io)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Oracle;
+
+    fn tiny() -> BenchConfig {
+        let mut cfg = BenchConfig::new(160, 120).unwrap();
+        cfg.pile.labels.min_visible_pixels = 8;
+        cfg
+    }
+
+    fn cs_spec() -> TrialSpec {
+        TrialSpec {
+            id: "cs-3-000".into(),
+            task: Task::Cs,
+            objects: 3,
+            index: 0,
+        }
+    }
+
+    #[test]
+    fn the_stages_alone_observe_plan_and_act_once() {
+        let (cfg, spec, oracle) = (tiny(), cs_spec(), Oracle { jaw_size: 0.02 });
+        let mut trial = Trial::start(&cfg, &spec, &oracle, None).unwrap();
+        // Observe: the whole pile, a frame of the camera's size, the CS target uncovered.
+        let seen = trial.observe().unwrap().unwrap();
+        assert_eq!(seen.present, vec![0, 1, 2]);
+        assert_eq!((seen.frame.width, seen.frame.height), (160, 120));
+        assert!(!seen.target_covered);
+        // Plan: the oracle sees the target; nothing is done yet.
+        let (confident, plan, mut step) = trial.plan(&seen).unwrap();
+        assert!(plan.target_visible && !plan.steps.is_empty());
+        assert!(step.outcome.is_empty() && step.command.is_none());
+        assert_eq!((trial.step_no, trial.rec.moves), (1, 0));
+        // Act: one move, in the step record.
+        trial.act(&seen, &confident, &plan, &mut step).unwrap();
+        assert_eq!(trial.rec.moves, 1);
+        assert!(!step.outcome.is_empty(), "{step:?}");
+        assert!(trial.rec.steps.is_empty(), "judge records the step");
+    }
+
+    #[test]
+    fn the_judge_stage_alone_applies_the_rules() {
+        let (cfg, spec, oracle) = (tiny(), cs_spec(), Oracle { jaw_size: 0.02 });
+        let mut trial = Trial::start(&cfg, &spec, &oracle, None).unwrap();
+        let seen = trial.observe().unwrap().unwrap();
+        let (_, _, step) = trial.plan(&seen).unwrap();
+        let (target, other) = (trial.target, (trial.target + 1) % 3);
+        let mut judge = |done: Move, covered: bool| trial.judge(step.clone(), done, covered);
+        let end = |why: &str| Next::End(Some(why.to_string()));
+        assert_eq!(judge(Move::NothingToPick, false), end("the plan is empty"));
+        let lift = |intended: usize, lifted: usize| Move::Executed {
+            intended: Some(intended),
+            lifted: Some(lifted),
+            outcome: GraspOutcome::Lifted,
+        };
+        assert_eq!(judge(lift(other, other), false), Next::Move);
+        assert!(matches!(
+            judge(lift(target, other), false),
+            Next::End(Some(why)) if why.ends_with("which it did not mean to")
+        ));
+        assert_eq!(
+            judge(lift(target, target), true),
+            end("grasped the target while something lay on it")
+        );
+        let failed = Move::Executed {
+            intended: Some(target),
+            lifted: None,
+            outcome: GraspOutcome::Slipped,
+        };
+        assert_eq!(
+            judge(failed, false),
+            end("the first grasp of the target failed (slipped)")
+        );
+        assert_eq!(
+            judge(Move::NotExecuted, false),
+            end("2 failed grasps in a row")
+        );
+        assert_eq!(trial.rec.steps.len(), 6);
+    }
 }
