@@ -244,8 +244,8 @@ impl TrialWorld {
 }
 
 /// Runs one trial with `perception`. With `record`, every step's annotated picture and
-/// world state are written there. The loop's stages are [`Trial`]'s: one move is
-/// `observe`, `plan`, `act` and `judge`.
+/// world state are written there. The loop's stages are those of `Trial` (this module):
+/// one move is `observe`, `plan`, `act` and `judge`.
 pub fn run_trial(
     cfg: &BenchConfig,
     spec: &TrialSpec,

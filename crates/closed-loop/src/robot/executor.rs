@@ -553,7 +553,7 @@ struct Settled {
 
 /// Executes `cmd` with `gripper`'s fingers moved as `robot` says on the pile `models` at
 /// `poses` (see the module doc): returns what came of it and the settled poses
-/// afterwards. Deterministic. The phases are [`Grasp`]'s stages.
+/// afterwards. Deterministic. Its phases are the stages of `Grasp` (this module).
 pub fn execute(
     models: &[ObjectModel],
     poses: &[Pose3],
