@@ -5,8 +5,9 @@
 //! robot's base frame (`mtgrasp serve`).
 //!
 //! It leaves inference to `mtgrasp-infer`, post-processing and planning to
-//! `mtgrasp-scene`, the pixel-to-pose function to [`mtgrasp_geometry::camera::grasp_pose`]
-//! and image decoding to `mtgrasp-data`; it never links training code.
+//! `mtgrasp-scene`, the pixel-to-pose function to [`mtgrasp_geometry::camera::grasp_pose`],
+//! image decoding to `mtgrasp-data`, and the request fields, their checks and the answer's
+//! shape to `mtgrasp-api` (shared with the ROS 2 node); it never links training code.
 //!
 //! # Endpoints
 //! - `POST /v1/detect`: JSON (images base64) or `multipart/form-data` ([`api`]).
@@ -26,9 +27,9 @@
 //! - Frames and units are those of [`mtgrasp_geometry::camera`] (OpenCV camera frame,
 //!   metres, `camera_to_robot` = the camera's pose in the robot base frame).
 
-pub mod api;
+/// The wire format of the requests and answers (`mtgrasp_api::request`).
+pub use mtgrasp_api::request as api;
 pub mod client;
-mod decode;
 mod error;
 mod metrics;
 pub mod openapi;

@@ -68,12 +68,23 @@ pub struct Limits {
     pub shutdown_grace: Duration,
 }
 
+impl Limits {
+    /// The image limits, as `mtgrasp-api`'s decoding takes them.
+    pub fn image(&self) -> mtgrasp_api::ImageLimits {
+        mtgrasp_api::ImageLimits {
+            max_image_side: self.max_image_side,
+            max_pixels: self.max_pixels,
+        }
+    }
+}
+
 impl Default for Limits {
     fn default() -> Self {
+        let image = mtgrasp_api::ImageLimits::default();
         Self {
             max_body_bytes: 32 << 20,
-            max_image_side: 4096,
-            max_pixels: 16 << 20,
+            max_image_side: image.max_image_side,
+            max_pixels: image.max_pixels,
             max_queue: 8,
             timeout: Duration::from_secs(30),
             header_timeout: Duration::from_secs(10),

@@ -238,7 +238,7 @@ pub(crate) async fn buffer(State(st): State<Arc<AppState>>, req: Request, next: 
         Err(e) => {
             // The body was not read to its end: the connection cannot carry another request.
             ctl.close.store(true, Ordering::Release);
-            e.into_response()
+            crate::error::HttpError(e).into_response()
         }
     }
 }

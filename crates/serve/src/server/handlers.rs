@@ -3,21 +3,21 @@
 //! whole from [`super::body`].
 
 use super::{AppState, Limits};
+use crate::ApiError;
 use crate::api::{
-    DetectResponse, DetectedObject, MAX_POSE_GRASPS, Parsed, PoseAnswer, PoseResponse, Raw,
-    RawFields, TimingsMs,
+    DetectResponse, MAX_POSE_GRASPS, Parsed, PoseAnswer, PoseResponse, Raw, RawFields, TimingsMs,
 };
+use crate::error::HttpError;
 use crate::worker::Job;
-use crate::{ApiError, decode};
 use axum::body::{Body, Bytes};
 use axum::extract::{FromRequest, Multipart, Request, State};
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{Html, IntoResponse, Response};
+use mtgrasp_api::answer::{answer, check_target_class, ms};
+use mtgrasp_api::decode::{self, DecodedFrame, decode_frame, prepare_input};
 use mtgrasp_data::DepthImage;
-use mtgrasp_geometry::BBox;
 use mtgrasp_geometry::camera::{DepthView, grasp_pose};
-use mtgrasp_model::{InputTransform, ModelConfig, prepare_chw};
-use mtgrasp_scene::{ConfidentView, Scene, Target, plan_pick};
+use mtgrasp_model::{InputTransform, ModelConfig};
 use serde_json::json;
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
@@ -51,20 +51,20 @@ pub(super) async fn openapi() -> Response {
     axum::Json(crate::openapi::document()).into_response()
 }
 
-pub(super) async fn not_found() -> ApiError {
-    ApiError::new(
+pub(super) async fn not_found() -> HttpError {
+    HttpError(ApiError::new(
         StatusCode::NOT_FOUND,
         None,
         "no such route; see /openapi.json",
-    )
+    ))
 }
 
-pub(super) async fn method_not_allowed() -> ApiError {
-    ApiError::new(
+pub(super) async fn method_not_allowed() -> HttpError {
+    HttpError(ApiError::new(
         StatusCode::METHOD_NOT_ALLOWED,
         None,
         "method not allowed on this route; see /openapi.json",
-    )
+    ))
 }
 
 /// Decrements the admission counter when a request is done, however it ends.
@@ -88,7 +88,11 @@ pub(super) fn too_large(limit: usize) -> ApiError {
 pub(super) async fn detect(
     State(st): State<Arc<AppState>>,
     req: Request,
-) -> Result<Response, ApiError> {
+) -> Result<Response, HttpError> {
+    detect_inner(st, req).await.map_err(HttpError)
+}
+
+async fn detect_inner(st: Arc<AppState>, req: Request) -> Result<Response, ApiError> {
     let t0 = Instant::now();
     let limit = st.limits.max_body_bytes;
     let (parts, body) = req.into_parts();
@@ -149,7 +153,11 @@ pub(super) async fn detect(
 pub(super) async fn pose(
     State(st): State<Arc<AppState>>,
     req: Request,
-) -> Result<Response, ApiError> {
+) -> Result<Response, HttpError> {
+    pose_inner(st, req).await.map_err(HttpError)
+}
+
+async fn pose_inner(st: Arc<AppState>, req: Request) -> Result<Response, ApiError> {
     let limit = st.limits.max_body_bytes;
     let ctype = req
         .headers()
@@ -343,43 +351,6 @@ struct Prepared {
     preprocess: Duration,
 }
 
-/// A request's images, decoded within the limits: colour, depth in metres, and notes.
-struct DecodedFrame {
-    rgb: mtgrasp_data::image_io::RgbImage,
-    depth: Option<DepthImage>,
-    notes: Vec<String>,
-}
-
-fn decode_frame(p: &Parsed, limits: &Limits) -> Result<DecodedFrame, ApiError> {
-    let (rgb, note) = decode::colour(&p.image, limits.max_image_side, limits.max_pixels)?;
-    // decoded to its end: a cut JPEG, or one whose header claims more than its data holds,
-    // is refused (the decoder would fill the rest with grey)
-    mtgrasp_data::image_io::check_complete(&p.image).map_err(|e| ApiError::field("image", e))?;
-    let mut notes: Vec<String> = note.into_iter().collect();
-    let (width, height) = rgb.dimensions();
-    p.check_intrinsics_for(width, height)?;
-    let depth = match &p.depth {
-        None => None,
-        Some(b) => {
-            let d = decode::depth(b, p.depth_scale, limits.max_image_side, limits.max_pixels)?;
-            if (d.width, d.height) != (width, height) {
-                return Err(ApiError::field(
-                    "depth",
-                    format!(
-                        "the depth image is {}x{}, the colour image {width}x{height}: they must match",
-                        d.width, d.height
-                    ),
-                ));
-            }
-            Some(d)
-        }
-    };
-    if p.depth.is_none() && p.depth_scale.is_some() {
-        notes.push("depth_scale ignored: no depth image".into());
-    }
-    Ok(DecodedFrame { rgb, depth, notes })
-}
-
 /// Checks a JSON `POST /v1/detect` body as the server does before the network runs: the
 /// fields and their values, then the images (sizes read from the headers and checked
 /// against `limits`, then decoded). Returns the colour image's width and height. Used by
@@ -387,27 +358,14 @@ fn decode_frame(p: &Parsed, limits: &Limits) -> Result<DecodedFrame, ApiError> {
 /// without a server.
 pub fn check_json_request(body: &[u8], limits: &Limits) -> Result<(u32, u32), ApiError> {
     let parsed = RawFields::from_json(body)?.parse()?;
-    Ok(decode_frame(&parsed, limits)?.rgb.dimensions())
+    Ok(decode_frame(&parsed, &limits.image())?.rgb.dimensions())
 }
 
 fn prepare(p: &Parsed, cfg: &ModelConfig, limits: &Limits) -> Result<Prepared, ApiError> {
     let t = Instant::now();
-    let DecodedFrame { rgb, depth, notes } = decode_frame(p, limits)?;
+    let DecodedFrame { rgb, depth, notes } = decode_frame(p, &limits.image())?;
     let (width, height) = rgb.dimensions();
-    let mode = cfg.input.mode;
-    let net_depth = match (&depth, mode.needs_depth()) {
-        (None, true) => {
-            return Err(ApiError::field(
-                "depth",
-                format!("missing: the network takes {mode:?} input and needs a depth image"),
-            ));
-        }
-        (d, true) => d.as_ref(),
-        (_, false) => None,
-    };
-    let transform = InputTransform::for_frame(&rgb, depth.as_ref(), cfg);
-    let input = prepare_chw(&rgb, net_depth, &transform, cfg)
-        .map_err(|e| ApiError::field("image", e.to_string()))?;
+    let (input, transform) = prepare_input(&rgb, depth.as_ref(), cfg)?;
     Ok(Prepared {
         width,
         height,
@@ -429,19 +387,7 @@ async fn run_detect(
     t0: Instant,
 ) -> Result<DetectResponse, ApiError> {
     // The target is checked before the network is asked.
-    if let Some(Target::Class(c)) = &parsed.target {
-        let c = c.trim().to_lowercase();
-        if !st.config.classes.iter().any(|k| k.to_lowercase() == c) {
-            return Err(ApiError::field(
-                "target",
-                format!(
-                    "unknown class {}; the network knows: {}",
-                    crate::error::quote(&c),
-                    st.config.classes.join(", ")
-                ),
-            ));
-        }
-    }
+    check_target_class(parsed.target.as_ref(), &st.config.classes)?;
     let parsed = Arc::new(parsed);
     let (p2, s2) = (parsed.clone(), st.clone());
     let prepared = tokio::task::spawn_blocking(move || prepare(&p2, &s2.config, &s2.limits))
@@ -500,95 +446,4 @@ async fn run_detect(
         total: ms(t0.elapsed()),
     };
     Ok(answer)
-}
-
-fn ms(d: Duration) -> f64 {
-    (d.as_secs_f64() * 1e6).round() / 1e3
-}
-
-/// The answer for one frame: the confident view, the plan, the poses.
-fn answer(
-    p: &Parsed,
-    scene: &Scene,
-    depth: Option<&DepthImage>,
-    width: u32,
-    height: u32,
-    mut notes: Vec<String>,
-) -> Result<DetectResponse, ApiError> {
-    let view = ConfidentView::new(scene, p.min_score)
-        .map_err(|e| ApiError::field("min_score", e.to_string()))?;
-    let record = view.scene.to_record(&p.image_id);
-    let plan = match &p.target {
-        None => None,
-        Some(t) => {
-            let last = p.last_seen.map(|[a, b, c, d]| BBox::new(a, b, c, d));
-            Some(
-                plan_pick(&view.scene, &p.image_id, t, last.as_ref())
-                    .map_err(|e| ApiError::field("target", e.to_string()))?,
-            )
-        }
-    };
-    let depth_cfg = p.depth_config();
-    let posing = match (depth, &p.intrinsics) {
-        (Some(d), Some(k)) => Some((d, k)),
-        (Some(_), None) => {
-            notes.push("no poses: depth given without the intrinsics fx, fy, cx, cy".into());
-            None
-        }
-        (None, Some(_)) => {
-            notes.push("no poses: intrinsics given without a depth image".into());
-            None
-        }
-        (None, None) => None,
-    };
-    if p.camera_to_robot.is_some() && posing.is_none() {
-        notes.push("camera_to_robot unused: robot-frame poses need depth and intrinsics".into());
-    }
-    let objects = record
-        .objects
-        .iter()
-        .zip(&view.scene.objects)
-        .enumerate()
-        .map(|(index, (object, so))| {
-            let (mut pose, mut pose_error) = (None, None);
-            if let (Some((d, k)), Some(g)) = (posing, &so.grasp) {
-                let dv = DepthView {
-                    width: d.width as usize,
-                    height: d.height as usize,
-                    data: &d.data,
-                };
-                match g
-                    .rect()
-                    .and_then(|r| grasp_pose(&r, &dv, k, &depth_cfg, p.camera_to_robot.as_ref()))
-                {
-                    Ok(g) => pose = Some(g),
-                    Err(e) => pose_error = Some(e.to_string()),
-                }
-            }
-            let fits_gripper = match (&pose, p.gripper_width_mm) {
-                (Some(g), Some(w)) => Some(g.opening_m * 1000.0 <= w),
-                _ => None,
-            };
-            DetectedObject {
-                index,
-                object: object.clone(),
-                pose,
-                pose_error,
-                fits_gripper,
-            }
-        })
-        .collect();
-    Ok(DetectResponse {
-        image: p.image_id.clone(),
-        width,
-        height,
-        min_score: p.min_score,
-        objects,
-        relations: record.relations,
-        grasps: record.grasps,
-        plan,
-        batch_size: 1,
-        timings_ms: TimingsMs::default(),
-        notes,
-    })
 }

@@ -1,4 +1,5 @@
-//! The wire format of `POST /v1/detect` and `GET /v1/model`: the request fields, how a
+//! The wire format of `POST /v1/detect` and `GET /v1/model` (the ROS 2 node publishes the
+//! same answer): the request fields, how a
 //! JSON body and a multipart form carry them, and the answer.
 //!
 //! # Request fields
@@ -26,7 +27,7 @@
 //! `depth_range_m` are 400s naming the field; a grasp whose depth lies outside the
 //! sensor's range gets a `pose_error`, never a number.
 
-use crate::ApiError;
+use crate::error::ApiError;
 use base64::Engine;
 use mtgrasp_geometry::camera::{
     DEFAULT_DEPTH_RANGE_M, GraspDepthConfig, GraspPose, Intrinsics, OutOfBounds, Transform4,
@@ -240,7 +241,7 @@ pub struct ModelInfo {
 
 /// One field as received.
 #[derive(Debug, Clone)]
-pub(crate) enum Raw {
+pub enum Raw {
     /// A JSON value.
     Json(Value),
     /// A multipart text part.
@@ -251,24 +252,63 @@ pub(crate) enum Raw {
 
 /// A request's fields by name, checked against [`FIELDS`].
 #[derive(Debug, Default)]
-pub(crate) struct RawFields(pub BTreeMap<String, Raw>);
+pub struct RawFields(pub BTreeMap<String, Raw>);
 
-/// A parsed request.
+/// A parsed request: every field checked on its own (the images are still files; their
+/// sizes and the intrinsics against them are checked when they are decoded,
+/// [`crate::decode::decode_frame`]). The ROS 2 node builds one from its parameters and
+/// messages, with the images already decoded and `image` empty.
 #[derive(Debug, Clone)]
-pub(crate) struct Parsed {
+pub struct Parsed {
+    /// The colour image file's bytes.
     pub image: Vec<u8>,
+    /// The depth image file's bytes.
     pub depth: Option<Vec<u8>>,
+    /// Metres per stored depth unit, when given.
     pub depth_scale: Option<f64>,
+    /// The pinhole intrinsics, when given.
     pub intrinsics: Option<Intrinsics>,
+    /// The camera's pose in the robot base frame, checked rigid.
     pub camera_to_robot: Option<Transform4>,
+    /// The pick target.
     pub target: Option<Target>,
+    /// The target's box in an earlier frame.
     pub last_seen: Option<[f64; 4]>,
+    /// Objects and grasps scoring above it are answered.
     pub min_score: f32,
+    /// Metres past the surface the finger tips close.
     pub depth_offset_m: f64,
+    /// The gripper's maximum opening, millimetres.
     pub gripper_width_mm: Option<f64>,
+    /// Echoed as the answer's `image`.
     pub image_id: String,
+    /// The depth sensor's range `[min, max]`, metres.
     pub depth_range_m: [f64; 2],
 }
+
+impl Parsed {
+    /// A request with every optional field left out (what an empty JSON body but for
+    /// `image` parses to), for a front door that fills the fields itself.
+    pub fn with_defaults(image_id: impl Into<String>) -> Self {
+        Self {
+            image: Vec::new(),
+            depth: None,
+            depth_scale: None,
+            intrinsics: None,
+            camera_to_robot: None,
+            target: None,
+            last_seen: None,
+            min_score: DEFAULT_MIN_SCORE,
+            depth_offset_m: 0.0,
+            gripper_width_mm: None,
+            image_id: image_id.into(),
+            depth_range_m: [DEFAULT_DEPTH_RANGE_M.0, DEFAULT_DEPTH_RANGE_M.1],
+        }
+    }
+}
+
+/// `min_score` when a request leaves it out.
+pub const DEFAULT_MIN_SCORE: f32 = 0.25;
 
 /// An out-of-bounds pose input as a 400 naming its field.
 fn out_of_bounds(e: OutOfBounds) -> ApiError {
@@ -477,7 +517,9 @@ impl RawFields {
                 Some(b)
             }
         };
-        let min_score = self.number("min_score")?.unwrap_or(0.25);
+        let min_score = self
+            .number("min_score")?
+            .unwrap_or(f64::from(DEFAULT_MIN_SCORE));
         if !(0.0..=1.0).contains(&min_score) {
             return Err(ApiError::field("min_score", "must be in [0, 1]"));
         }

@@ -1,22 +1,48 @@
 //! Decoding a request's images, with the sizes checked from the headers first so that a
-//! decompression bomb is refused before any pixel is allocated.
+//! decompression bomb is refused before any pixel is allocated; [`check_limits`] is the
+//! one size rule of both front doors (the ROS 2 node checks a message's width and height
+//! with it before anything is allocated), and [`prepare_input`] the network input.
 
-use crate::ApiError;
-use axum::http::StatusCode;
+use crate::error::{ApiError, StatusCode};
+use crate::request::Parsed;
 use mtgrasp_data::DepthImage;
 use mtgrasp_data::image_io::{RgbImage, decode_depth_png_mm, decode_depth_tiff};
+use mtgrasp_model::{InputTransform, ModelConfig, prepare_chw};
 use std::io::Cursor;
 use std::path::Path;
 
+/// The largest image a front door takes: sides and area, read before any pixel is
+/// allocated (`--max-image-side`, `--max-pixels`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ImageLimits {
+    /// Largest image side, pixels. Default 4096.
+    pub max_image_side: u32,
+    /// Largest image area, pixels. Default 16 Mi.
+    pub max_pixels: u64,
+}
+
+impl Default for ImageLimits {
+    fn default() -> Self {
+        Self {
+            max_image_side: 4096,
+            max_pixels: 16 << 20,
+        }
+    }
+}
+
 /// The file kinds a request may carry.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Kind {
+pub enum Kind {
+    /// PNG.
     Png,
+    /// JPEG.
     Jpeg,
+    /// TIFF.
     Tiff,
 }
 
-pub(crate) fn sniff(b: &[u8]) -> Option<Kind> {
+/// The file kind from the first bytes.
+pub fn sniff(b: &[u8]) -> Option<Kind> {
     if b.starts_with(b"\x89PNG\r\n\x1a\n") {
         Some(Kind::Png)
     } else if b.starts_with(&[0xFF, 0xD8, 0xFF]) {
@@ -51,7 +77,8 @@ fn checked_size(
     Ok((w, h))
 }
 
-fn check_limits(
+/// A `w x h` image of `field` against the limits: 400 for an empty one, 413 beyond them.
+pub fn check_limits(
     field: &str,
     w: u32,
     h: u32,
@@ -74,7 +101,7 @@ fn check_limits(
 }
 
 /// The colour image (PNG or JPEG): RGB, and a note when an alpha channel was dropped.
-pub(crate) fn colour(
+pub fn colour(
     bytes: &[u8],
     max_side: u32,
     max_pixels: u64,
@@ -110,7 +137,7 @@ pub(crate) fn colour(
 /// The depth image in metres: a 16-bit grey PNG, or a one-channel TIFF (float or 16-bit).
 /// `depth_scale` is metres per stored unit; without it 16-bit values are millimetres and
 /// float values metres.
-pub(crate) fn depth(
+pub fn depth(
     bytes: &[u8],
     depth_scale: Option<f64>,
     max_side: u32,
@@ -153,6 +180,79 @@ pub(crate) fn depth(
         }
     }
     Ok(d)
+}
+
+/// A request's images, decoded within the limits: colour, depth in metres, and notes.
+#[derive(Debug, Clone)]
+pub struct DecodedFrame {
+    /// The colour image.
+    pub rgb: RgbImage,
+    /// The depth image, metres, of the colour image's size.
+    pub depth: Option<DepthImage>,
+    /// Things worth knowing (alpha dropped, ...).
+    pub notes: Vec<String>,
+}
+
+/// Decodes a parsed request's image files within `limits`, and checks the intrinsics
+/// against the image's size and the depth image's size against the colour image's.
+pub fn decode_frame(p: &Parsed, limits: &ImageLimits) -> Result<DecodedFrame, ApiError> {
+    let (rgb, note) = colour(&p.image, limits.max_image_side, limits.max_pixels)?;
+    // decoded to its end: a cut JPEG, or one whose header claims more than its data holds,
+    // is refused (the decoder would fill the rest with grey)
+    mtgrasp_data::image_io::check_complete(&p.image).map_err(|e| ApiError::field("image", e))?;
+    let mut notes: Vec<String> = note.into_iter().collect();
+    let (width, height) = rgb.dimensions();
+    p.check_intrinsics_for(width, height)?;
+    let depth = match &p.depth {
+        None => None,
+        Some(b) => {
+            let d = depth(b, p.depth_scale, limits.max_image_side, limits.max_pixels)?;
+            check_same_size(&d, width, height)?;
+            Some(d)
+        }
+    };
+    if p.depth.is_none() && p.depth_scale.is_some() {
+        notes.push("depth_scale ignored: no depth image".into());
+    }
+    Ok(DecodedFrame { rgb, depth, notes })
+}
+
+/// The depth image must be of the colour image's size: an error naming `depth` otherwise.
+pub fn check_same_size(d: &DepthImage, width: u32, height: u32) -> Result<(), ApiError> {
+    if (d.width, d.height) != (width, height) {
+        return Err(ApiError::field(
+            "depth",
+            format!(
+                "the depth image is {}x{}, the colour image {width}x{height}: they must match",
+                d.width, d.height
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The network's input for a decoded frame: the input transform and the CHW tensor data.
+/// An error naming `depth` when the network needs depth and the frame has none.
+pub fn prepare_input(
+    rgb: &RgbImage,
+    depth: Option<&DepthImage>,
+    cfg: &ModelConfig,
+) -> Result<(Vec<f32>, InputTransform), ApiError> {
+    let mode = cfg.input.mode;
+    let net_depth = match (depth, mode.needs_depth()) {
+        (None, true) => {
+            return Err(ApiError::field(
+                "depth",
+                format!("missing: the network takes {mode:?} input and needs a depth image"),
+            ));
+        }
+        (d, true) => d,
+        (_, false) => None,
+    };
+    let transform = InputTransform::for_frame(rgb, depth, cfg);
+    let input = prepare_chw(rgb, net_depth, &transform, cfg)
+        .map_err(|e| ApiError::field("image", e.to_string()))?;
+    Ok((input, transform))
 }
 
 #[cfg(test)]
