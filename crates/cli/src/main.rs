@@ -5,6 +5,7 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 mod cmd;
+mod headless;
 
 /// Object detection with reasoning and grasp detection for picking a chosen object out of
 /// a pile, from one RGB-D camera.
@@ -76,6 +77,7 @@ pub(crate) fn run_command_line(args: &[String]) -> anyhow::Result<ExitCode> {
 }
 
 fn main() -> ExitCode {
+    headless::quiet_mesa_without_session();
     let cli = Cli::parse();
     match dispatch(cli.command) {
         Ok(code) => code,

@@ -152,3 +152,42 @@ fn predict_on_wgpu_writes_what_flex_writes() {
         eprintln!("{what}: {matched} entries agree");
     }
 }
+
+/// Outside a desktop session (no `XDG_RUNTIME_DIR`, no Wayland display), Mesa's Vulkan
+/// device-select layer made libwayland print "XDG_RUNTIME_DIR is invalid or not set" twice
+/// for every adapter enumeration; the binary now gives itself a private runtime folder
+/// (src/headless.rs) and stderr holds only its own lines.
+#[test]
+fn a_headless_wgpu_run_prints_nothing_of_mesa() {
+    let Some(wgpu) = wgpu_name() else { return };
+    let root = tempfile::tempdir().unwrap();
+    let weights = saved(
+        root.path(),
+        "vmrd.safetensors",
+        &ModelConfig::tiny_vmrd(96, &mtgrasp_data::VMRD_CLASSES),
+    );
+    let out = mtgrasp()
+        .args(["predict", "--weights"])
+        .arg(&weights)
+        .arg("--image")
+        .arg(fixture("cornell").join("pcd0177r.png"))
+        .args(["--device", &wgpu, "--out"])
+        .arg(root.path().join("out"))
+        .env_remove("XDG_RUNTIME_DIR")
+        .env_remove("WAYLAND_DISPLAY")
+        .env("TMPDIR", root.path())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(!stderr.contains("XDG_RUNTIME_DIR"), "{stderr}");
+    let made = std::fs::read_dir(root.path())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .any(|e| {
+            e.file_name()
+                .to_string_lossy()
+                .starts_with("mtgrasp-runtime-")
+        });
+    assert!(made, "no private runtime folder in TMPDIR");
+}

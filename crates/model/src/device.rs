@@ -3,6 +3,10 @@
 use crate::ModelError;
 use burn::prelude::Device;
 
+/// Whether this build has burn's wgpu backend (the crate feature `wgpu`), so that a
+/// `wgpu...` device name can open a GPU adapter.
+pub const WGPU_COMPILED_IN: bool = cfg!(feature = "wgpu");
+
 /// Which wgpu adapter a `wgpu...` device name asks for (burn's [`burn::prelude::DeviceKind`],
 /// kept here so that the parsing is tested in builds without the `wgpu` feature).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -100,7 +100,7 @@ pub use config::{
     ModelConfig, NeckConfig, OdHeadConfig, ResizeMode, UpsampleMode,
 };
 pub use decode::{Detections, decode};
-pub use device::{WgpuAdapter, device_from_name};
+pub use device::{WGPU_COMPILED_IN, WgpuAdapter, device_from_name};
 pub use error::ModelError;
 pub use input::{InputTransform, colour_image, prepare_chw, prepare_input, stack_inputs};
 pub use labels::{GraspLabel, Labels, ObjectLabel};

@@ -35,6 +35,14 @@ fn error_response(what: &str) -> Value {
     json!({"description": what, "content": {"application/json": {"schema": r("Error")}}})
 }
 
+/// 503 with `Retry-After`: the network's queue is full (detect only), or the connection
+/// layer is at --max-connections or --max-buffered-bytes.
+fn busy() -> Value {
+    json!({"description": "busy: the queue is full, or too many connections are open or too many body bytes are buffered; retry after `Retry-After` seconds",
+        "headers": {"Retry-After": {"schema": {"type": "integer"}}},
+        "content": {"application/json": {"schema": r("Error")}}})
+}
+
 fn object(props: Value, required: &[&str]) -> Value {
     json!({"type": "object", "properties": props, "required": required})
 }
@@ -270,8 +278,10 @@ pub fn document() -> Value {
                 "responses": {
                     "200": {"description": "one answer per rectangle, in order", "content": {"application/json": {"schema": r("PoseResponse")}}},
                     "400": error_response("a field is wrong: `field` names it"),
+                    "408": error_response("the request head or body did not arrive within --header-timeout / --body-timeout"),
                     "413": error_response("the body or the depth image is too large"),
-                    "415": error_response("the body is not JSON")
+                    "415": error_response("the body is not JSON"),
+                    "503": busy(),
                 }
             }},
             "/v1/detect": {"post": {
@@ -285,11 +295,10 @@ pub fn document() -> Value {
                 "responses": {
                     "200": {"description": "the scene", "content": {"application/json": {"schema": r("DetectResponse")}}},
                     "400": error_response("a field is wrong: `field` names it"),
+                    "408": error_response("the request head or body did not arrive within --header-timeout / --body-timeout"),
                     "413": error_response("the body or an image is too large"),
                     "415": error_response("the body is neither JSON nor multipart"),
-                    "503": {"description": "the queue is full; retry after `Retry-After` seconds",
-                        "headers": {"Retry-After": {"schema": {"type": "integer"}}},
-                        "content": {"application/json": {"schema": r("Error")}}},
+                    "503": busy(),
                     "504": error_response("the request took longer than the server's timeout")
                 }
             }}

@@ -118,7 +118,8 @@ fn slow_clients_get_408_at_the_header_and_body_deadlines() {
         body_timeout: Duration::from_secs(1),
         ..Limits::default()
     };
-    let (server, _c) = serve_tiny(dir.path(), limits);
+    let (server, c) = serve_tiny(dir.path(), limits);
+    let doc = openapi(&c);
     let addr = server.addr();
     // Three slow clients at once: one trickles its head a byte every 100 ms, one sends
     // nothing, one declares 100 bytes of body and sends 7.
@@ -162,6 +163,9 @@ fn slow_clients_get_408_at_the_header_and_body_deadlines() {
         let (a, took) = h.join().unwrap();
         let v = a.json_error(408);
         assert_eq!(v["error"]["field"], field, "{name}: {v}");
+        if name == "short body" {
+            check_post_answer(&doc, "/v1/pose", 408, &v);
+        }
         assert!(
             took >= Duration::from_millis(900) && took < Duration::from_millis(2500),
             "{name}: answered after {took:?}, the deadline is 1 s"
@@ -218,7 +222,8 @@ fn bodies_past_the_buffer_budget_get_503_until_the_budget_frees() {
         body_timeout: Duration::from_secs(10),
         ..Limits::default()
     };
-    let (server, _c) = serve_tiny(dir.path(), limits);
+    let (server, c) = serve_tiny(dir.path(), limits);
+    let doc = openapi(&c);
     let addr = server.addr();
     let head = |n: usize| {
         format!(
@@ -233,6 +238,7 @@ fn bodies_past_the_buffer_budget_get_503_until_the_budget_frees() {
     let t = Instant::now();
     let a = exchange(addr, head(800 << 10).as_bytes());
     let v = a.json_error(503);
+    check_post_answer(&doc, "/v1/pose", 503, &v);
     assert_eq!(a.header("retry-after"), Some("1"));
     assert!(
         v["error"]["message"]

@@ -136,8 +136,17 @@ pub fn check_schema(doc: &Value, s: &Value, v: &Value, path: &str) {
 
 /// Checks an answer of `POST /v1/detect` with status `status` against the document.
 pub fn check_detect_answer(doc: &Value, status: u16, body: &Value) {
-    let s = &doc["paths"]["/v1/detect"]["post"]["responses"][status.to_string()];
-    assert!(s.is_object(), "status {status} is not described");
+    check_post_answer(doc, "/v1/detect", status, body);
+}
+
+/// Checks an answer of `POST path` with status `status` against the document: the status
+/// is described for that operation and the body validates against its schema.
+pub fn check_post_answer(doc: &Value, path: &str, status: u16, body: &Value) {
+    let s = &doc["paths"][path]["post"]["responses"][status.to_string()];
+    assert!(
+        s.is_object(),
+        "status {status} of POST {path} is not described"
+    );
     check_schema(
         doc,
         &s["content"]["application/json"]["schema"],
