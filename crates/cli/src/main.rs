@@ -35,6 +35,8 @@ enum Command {
     Predict(cmd::predict::PredictArgs),
     /// Serve the network over HTTP next to a robot: metric grasp poses from RGB-D frames.
     Serve(cmd::serve::ServeArgs),
+    /// Run the network as a ROS 2 node: camera topics in, grasp poses and the plan out.
+    Ros2(cmd::ros2::Ros2Args),
     /// Simulate piles of objects and write a labelled data set.
     Synth(cmd::synth::SynthArgs),
     /// The paper's robot experiments in the simulator: closed-loop target picking.
@@ -59,6 +61,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         Command::TrainCv(a) => cmd::train::run_train_cv(a),
         Command::Predict(a) => cmd::predict::run(a),
         Command::Serve(a) => cmd::serve::run(a),
+        Command::Ros2(a) => cmd::ros2::run(a),
         Command::Synth(a) => cmd::synth::run(a),
         Command::SimBench(a) => cmd::sim_bench::run(a),
         Command::Demo(a) => cmd::demo::run(a),

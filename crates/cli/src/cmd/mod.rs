@@ -10,6 +10,7 @@ pub mod eval;
 pub mod export;
 pub mod plan;
 pub mod predict;
+pub mod ros2;
 pub mod serve;
 pub mod sim_bench;
 pub mod synth;
