@@ -69,7 +69,9 @@ fn netns_prefix() -> Vec<String> {
         .args([
             "sh",
             "-c",
-            "ip link set lo up multicast on && ip route add 224.0.0.0/4 dev lo && ls /sys/class/net",
+            // the namespace's own interfaces (/sys/class/net would show the host's: sysfs is
+            // the mounting namespace's)
+            "ip link set lo up multicast on && ip route add 224.0.0.0/4 dev lo && awk -F: 'NR > 2 { gsub(/ /, \"\", $1); print $1 }' /proc/self/net/dev",
         ])
         .output();
     match probe {

@@ -146,7 +146,10 @@ CYCLONE_LOOPBACK = """<CycloneDDS><Domain id="any">
 
 
 def only_loopback():
-    names = sorted(os.listdir("/sys/class/net"))
+    # this network namespace's interfaces (/proc/self/net is the reader's namespace;
+    # /sys/class/net would be the host's, sysfs being the mounting namespace's)
+    with open("/proc/self/net/dev") as f:
+        names = sorted(line.split(":")[0].strip() for line in f.readlines()[2:])
     if names != ["lo"]:
         sys.exit(f"refusing to run DDS: network interfaces {names}, only lo allowed "
                  "(run inside `unshare --net`)")
