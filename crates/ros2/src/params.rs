@@ -29,6 +29,7 @@
 //! ```
 
 use crate::pairing::{DEFAULT_QUEUE, DEFAULT_SLOP_S};
+use glam::{DMat4, DQuat, DVec3};
 use mtgrasp_api::ImageLimits;
 use mtgrasp_geometry::camera::{
     DEFAULT_DEPTH_RANGE_M, Transform4, check_depth_range, check_transform,
@@ -165,28 +166,11 @@ fn from_translation_rotation(t: [f64; 3], q: [f64; 4]) -> Result<Transform4, Str
             "camera_to_robot: rotation must be a unit quaternion [x, y, z, w], its norm is {n}"
         ));
     }
-    let [x, y, z, w] = q.map(|v| v / n);
-    Ok([
-        [
-            1.0 - 2.0 * (y * y + z * z),
-            2.0 * (x * y - z * w),
-            2.0 * (x * z + y * w),
-            t[0],
-        ],
-        [
-            2.0 * (x * y + z * w),
-            1.0 - 2.0 * (x * x + z * z),
-            2.0 * (y * z - x * w),
-            t[1],
-        ],
-        [
-            2.0 * (x * z - y * w),
-            2.0 * (y * z + x * w),
-            1.0 - 2.0 * (x * x + y * y),
-            t[2],
-        ],
-        [0.0, 0.0, 0.0, 1.0],
-    ])
+    let rotation = DQuat::from_array(q.map(|v| v / n));
+    // glam is column-major; a Transform4 holds rows.
+    Ok(DMat4::from_rotation_translation(rotation, DVec3::from(t))
+        .transpose()
+        .to_cols_array_2d())
 }
 
 fn transform(p: PoseParam) -> Result<Transform4, String> {
