@@ -43,45 +43,80 @@ fn predict(
 /// Entries scoring this close to the file's 0.01 cut-off may be on one side of it on one
 /// backend and on the other side on the other.
 const NEAR_CUTOFF: f32 = 0.0101;
+/// Scores agree to this, plus SCORE_REL of the score.
 const SCORE_TOL: f32 = 1e-4;
+const SCORE_REL: f32 = 1e-3;
+/// Pixel coordinates agree to this, plus PIXEL_REL of the coordinate's size: the random
+/// network's boxes come out of exp() of its regression outputs, so the two backends'
+/// float sums (which differ with the CPU's GEMM kernel: AVX-512 on one machine, AVX2 on
+/// another) give differences that grow with the box. A wrong layer is off by far more.
 const PIXEL_TOL: f64 = 1e-2;
+const PIXEL_REL: f64 = 1e-3;
+
+fn score_close(a: f32, b: f32) -> bool {
+    (a - b).abs() <= SCORE_TOL + SCORE_REL * a.abs().max(b.abs())
+}
+
+fn pixel_close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= PIXEL_TOL + PIXEL_REL * a.abs().max(b.abs())
+}
 
 fn corners_close(a: &[[f64; 2]; 4], b: &[[f64; 2]; 4]) -> bool {
     a.iter()
         .zip(b)
-        .all(|(p, q)| (p[0] - q[0]).abs() <= PIXEL_TOL && (p[1] - q[1]).abs() <= PIXEL_TOL)
+        .all(|(p, q)| pixel_close(p[0], q[0]) && pixel_close(p[1], q[1]))
 }
 
-/// Every grasp and object of `a` has a twin in `b` (same class, score within SCORE_TOL,
-/// geometry within PIXEL_TOL), except entries next to the cut-off; returns how many were
-/// matched.
+/// The largest coordinate difference between two boxes or corner lists.
+fn worst_pixel(a: impl IntoIterator<Item = f64>, b: impl IntoIterator<Item = f64>) -> f64 {
+    a.into_iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+/// Every grasp and object of `a` has a twin in `b` (same class, close score and
+/// geometry), except entries next to the cut-off; returns how many were matched. A
+/// failure names the nearest entry of `b` of the same class and how far it is.
 fn assert_same_predictions(a: &PredictionRecord, b: &PredictionRecord) -> usize {
     let mut matched = 0;
     for g in &a.grasps {
         let twin = b.grasps.iter().any(|h| {
-            (g.score - h.score).abs() <= SCORE_TOL
+            score_close(g.score, h.score)
                 && g.class == h.class
                 && corners_close(&g.corners, &h.corners)
         });
-        assert!(
-            twin || g.score < NEAR_CUTOFF,
-            "grasp {g:?} has no twin on wgpu"
-        );
+        if !twin && g.score >= NEAR_CUTOFF {
+            let flat = |c: &[[f64; 2]; 4]| c.iter().flatten().copied().collect::<Vec<_>>();
+            let nearest = b
+                .grasps
+                .iter()
+                .filter(|h| h.class == g.class)
+                .map(|h| (worst_pixel(flat(&g.corners), flat(&h.corners)), h.score))
+                .min_by(|x, y| x.0.total_cmp(&y.0));
+            panic!(
+                "grasp {g:?} has no twin on wgpu; nearest of its class (pixels off, score): {nearest:?}"
+            );
+        }
         matched += usize::from(twin);
     }
     for o in &a.objects {
         let twin = b.objects.iter().any(|p| {
-            (o.score - p.score).abs() <= SCORE_TOL
+            score_close(o.score, p.score)
                 && o.class == p.class
-                && o.bbox
-                    .iter()
-                    .zip(&p.bbox)
-                    .all(|(x, y)| (x - y).abs() <= PIXEL_TOL)
+                && o.bbox.iter().zip(&p.bbox).all(|(x, y)| pixel_close(*x, *y))
         });
-        assert!(
-            twin || o.score < NEAR_CUTOFF,
-            "object {o:?} has no twin on wgpu"
-        );
+        if !twin && o.score >= NEAR_CUTOFF {
+            let nearest = b
+                .objects
+                .iter()
+                .filter(|p| p.class == o.class)
+                .map(|p| (worst_pixel(o.bbox, p.bbox), p.score))
+                .min_by(|x, y| x.0.total_cmp(&y.0));
+            panic!(
+                "object {o:?} has no twin on wgpu; nearest of its class (pixels off, score): {nearest:?}"
+            );
+        }
         matched += usize::from(twin);
     }
     let count = |r: &PredictionRecord| {
