@@ -6,8 +6,8 @@ mod util;
 use util::{fixture, mtgrasp};
 
 use mtgrasp_data::image_io::{DepthImage, save_depth_tiff};
-use mtgrasp_model::testing::randomise_rank1;
-use mtgrasp_model::{Device, InputMode, ModelConfig, MultiTaskNet};
+use mtgrasp_model::testing::seeded_net_with_gain;
+use mtgrasp_model::{Device, InputMode, ModelConfig};
 use mtgrasp_scene::{PredictionRecord, read_predictions};
 use std::path::{Path, PathBuf};
 
@@ -49,9 +49,10 @@ const SCORE_REL: f32 = 1e-3;
 /// Pixel coordinates agree to this, plus PIXEL_REL of the coordinate's size: the random
 /// network's boxes come out of exp() of its regression outputs, so the two backends'
 /// float sums (which differ with the CPU's GEMM kernel: AVX-512 on one machine, AVX2 on
-/// another) give differences that grow with the box. A wrong layer is off by far more.
+/// another) and lavapipe's exp() give differences that grow with the box; measured here
+/// (AVX-512): at most 5.6e-4 of the size. A wrong layer is off by far more.
 const PIXEL_TOL: f64 = 1e-2;
-const PIXEL_REL: f64 = 1e-3;
+const PIXEL_REL: f64 = 5e-3;
 
 fn score_close(a: f32, b: f32) -> bool {
     (a - b).abs() <= SCORE_TOL + SCORE_REL * a.abs().max(b.abs())
@@ -75,19 +76,31 @@ fn worst_pixel(a: impl IntoIterator<Item = f64>, b: impl IntoIterator<Item = f64
         .fold(0.0, f64::max)
 }
 
+/// The largest coordinate difference over the coordinate's size (at least 1 px).
+fn worst_relative(a: impl IntoIterator<Item = f64>, b: impl IntoIterator<Item = f64>) -> f64 {
+    a.into_iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs() / x.abs().max(y.abs()).max(1.0))
+        .fold(0.0, f64::max)
+}
+
 /// Every grasp and object of `a` has a twin in `b` (same class, close score and
 /// geometry), except entries next to the cut-off; returns how many were matched. A
-/// failure names the nearest entry of `b` of the same class and how far it is.
-fn assert_same_predictions(a: &PredictionRecord, b: &PredictionRecord) -> usize {
+/// failure names the nearest entry of `b` of the same class and how far it is. Also
+/// returns the largest relative coordinate difference between twins.
+fn assert_same_predictions(a: &PredictionRecord, b: &PredictionRecord) -> (usize, f64) {
     let mut matched = 0;
+    let mut worst = 0.0f64;
+    let flat = |c: &[[f64; 2]; 4]| c.iter().flatten().copied().collect::<Vec<_>>();
     for g in &a.grasps {
-        let twin = b.grasps.iter().any(|h| {
+        let twin = b.grasps.iter().find(|h| {
             score_close(g.score, h.score)
                 && g.class == h.class
                 && corners_close(&g.corners, &h.corners)
         });
-        if !twin && g.score >= NEAR_CUTOFF {
-            let flat = |c: &[[f64; 2]; 4]| c.iter().flatten().copied().collect::<Vec<_>>();
+        if let Some(h) = twin {
+            worst = worst.max(worst_relative(flat(&g.corners), flat(&h.corners)));
+        } else if g.score >= NEAR_CUTOFF {
             let nearest = b
                 .grasps
                 .iter()
@@ -98,15 +111,17 @@ fn assert_same_predictions(a: &PredictionRecord, b: &PredictionRecord) -> usize 
                 "grasp {g:?} has no twin on wgpu; nearest of its class (pixels off, score): {nearest:?}"
             );
         }
-        matched += usize::from(twin);
+        matched += usize::from(twin.is_some());
     }
     for o in &a.objects {
-        let twin = b.objects.iter().any(|p| {
+        let twin = b.objects.iter().find(|p| {
             score_close(o.score, p.score)
                 && o.class == p.class
                 && o.bbox.iter().zip(&p.bbox).all(|(x, y)| pixel_close(*x, *y))
         });
-        if !twin && o.score >= NEAR_CUTOFF {
+        if let Some(p) = twin {
+            worst = worst.max(worst_relative(o.bbox, p.bbox));
+        } else if o.score >= NEAR_CUTOFF {
             let nearest = b
                 .objects
                 .iter()
@@ -117,23 +132,26 @@ fn assert_same_predictions(a: &PredictionRecord, b: &PredictionRecord) -> usize 
                 "object {o:?} has no twin on wgpu; nearest of its class (pixels off, score): {nearest:?}"
             );
         }
-        matched += usize::from(twin);
+        matched += usize::from(twin.is_some());
     }
     let count = |r: &PredictionRecord| {
         r.grasps.iter().filter(|g| g.score >= NEAR_CUTOFF).count()
             + r.objects.iter().filter(|o| o.score >= NEAR_CUTOFF).count()
     };
     assert_eq!(count(a), count(b), "entries above the cut-off");
-    matched
+    (matched, worst)
 }
 
 fn saved(dir: &Path, name: &str, cfg: &ModelConfig) -> PathBuf {
     let p = dir.join(name);
-    let flex = Device::flex();
-    flex.seed(21);
-    // Spread rank-1 tensors (output biases among them): distinct, untied scores, so that
-    // both backends' NMS keeps the same detections.
-    randomise_rank1(MultiTaskNet::new(cfg, &flex).unwrap(), 21)
+    // Drawn from the seed alone (burn's initialisers share one generator with the test
+    // running beside this one: a different network each run), with He's gain so that the
+    // scores follow the image instead of tying between neighbouring cells (at gain 1 the
+    // two backends' NMS kept different cells of a tie, 8 input pixels apart at the same
+    // score): distinct, untied scores, so that both backends' NMS keeps the same
+    // detections.
+    seeded_net_with_gain(cfg, &Device::flex(), 21, 6f32.sqrt())
+        .unwrap()
         .save(&p)
         .unwrap();
     p
@@ -144,6 +162,15 @@ fn predict_on_wgpu_writes_what_flex_writes() {
     let Some(wgpu) = wgpu_name() else { return };
     let root = tempfile::tempdir().unwrap();
     let image = fixture("cornell").join("pcd0177r.png");
+    // The multi-task network letterboxes its input: a 640x480 frame gets uniform bands,
+    // whose cells all score alike, and the two backends broke those ties differently (one
+    // detection a cell, 53 px, apart at the same score). A square crop has no bands.
+    let square = root.path().join("pcd0177r-square.png");
+    image::open(&image)
+        .unwrap()
+        .crop_imm(80, 0, 480, 480)
+        .save(&square)
+        .unwrap();
     let vmrd = saved(
         root.path(),
         "vmrd.safetensors",
@@ -159,32 +186,34 @@ fn predict_on_wgpu_writes_what_flex_writes() {
         .map(|i| 0.6 + (i % 640) as f32 * 1e-4)
         .collect();
     save_depth_tiff(&depth, &DepthImage::from_vec(640, 480, ramp).unwrap()).unwrap();
-    for (what, weights, depth) in [
-        ("multi-task", &vmrd, None),
-        ("Cornell RG-D", &cornell, Some(depth.as_path())),
+    for (what, weights, image, depth) in [
+        ("multi-task", &vmrd, &square, None),
+        ("Cornell RG-D", &cornell, &image, Some(depth.as_path())),
     ] {
         let a = predict(
             weights,
-            &image,
+            image,
             depth,
             "flex",
             &root.path().join(format!("{what}-flex")),
         );
         let b = predict(
             weights,
-            &image,
+            image,
             depth,
             &wgpu,
             &root.path().join(format!("{what}-wgpu")),
         );
         assert_eq!(a.len(), 1);
         assert_eq!(b.len(), 1);
-        let matched = assert_same_predictions(&a[0], &b[0]);
+        let (matched, worst) = assert_same_predictions(&a[0], &b[0]);
         assert!(
             matched > 0,
             "{what}: nothing predicted, the comparison is empty"
         );
-        eprintln!("{what}: {matched} entries agree");
+        eprintln!(
+            "{what}: {matched} entries agree, twins' coordinates at most {worst:.1e} of their size apart"
+        );
     }
 }
 

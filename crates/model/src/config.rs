@@ -470,13 +470,25 @@ impl ModelConfig {
             .collect()
     }
 
-    /// Checks every field; the error names the field and the problem.
+    /// Checks every field; the error names the field and the problem. The checks run in
+    /// stages, in this order: the bounds on everything that sizes the network, the input
+    /// and the backbone, the neck, the anchor reference and the class names, the OD head,
+    /// the GD head.
     pub fn validate(&self) -> Result<(), ModelError> {
-        let bad = |field: &str, msg: String| Err(ModelError::config(field, msg));
+        self.validate_bounds()?;
+        self.validate_input_and_backbone()?;
+        self.validate_neck_and_classes()?;
+        self.validate_od()?;
+        self.validate_gd()
+    }
+
+    /// The stage count and the bounds on everything that sizes the network, checked
+    /// before anything is built.
+    fn validate_bounds(&self) -> Result<(), ModelError> {
         let depth = self.backbone.depth();
         let stages = self.backbone.kind.stage_channels().len();
         if depth.len() != stages {
-            return bad(
+            return config_error(
                 "backbone.depth",
                 format!(
                     "{:?} has {stages} stages, got {} entries",
@@ -489,7 +501,7 @@ impl ModelConfig {
         // (a stage depth of 100000 in a config or a weights file's metadata would
         // otherwise allocate until the process aborts).
         if let Some(i) = depth.iter().position(|&d| d > limits::MAX_STAGE_DEPTH) {
-            return bad(
+            return config_error(
                 "backbone.depth",
                 format!(
                     "stage {i} has {} blocks, more than the limit of {}",
@@ -499,7 +511,7 @@ impl ModelConfig {
             );
         }
         if self.classes.len() > limits::MAX_CLASSES {
-            return bad(
+            return config_error(
                 "classes",
                 format!(
                     "{} classes, more than the limit of {}",
@@ -509,7 +521,7 @@ impl ModelConfig {
             );
         }
         if self.neck.convs_per_scale > limits::MAX_NECK_CONVS {
-            return bad(
+            return config_error(
                 "neck.convs_per_scale",
                 format!(
                     "{} is more than the limit of {}",
@@ -519,7 +531,7 @@ impl ModelConfig {
             );
         }
         let too_many = |field: &str, n: usize, max: usize| {
-            bad(field, format!("{n} entries, more than the limit of {max}"))
+            config_error(field, format!("{n} entries, more than the limit of {max}"))
         };
         if let Some(od) = self.od_head()
             && let Some(l) = od.anchors.iter().find(|l| l.len() > limits::MAX_ANCHORS)
@@ -541,23 +553,28 @@ impl ModelConfig {
                 limits::MAX_ORIENTATIONS,
             );
         }
+        Ok(())
+    }
+
+    /// The backbone's width and the input: size, depth clip, crop.
+    fn validate_input_and_backbone(&self) -> Result<(), ModelError> {
         let m = self.backbone.width_multiplier;
         if !(m.is_finite() && m > 0.0 && m <= 4.0) {
-            return bad(
+            return config_error(
                 "backbone.width_multiplier",
                 format!("must be in (0, 4], got {m}"),
             );
         }
         let size = self.input.size;
         if size == 0 || !size.is_multiple_of(MAX_STRIDE) || size > 4096 {
-            return bad(
+            return config_error(
                 "input.size",
                 format!("must be a positive multiple of {MAX_STRIDE} up to 4096, got {size}"),
             );
         }
         let clip = self.input.depth_clip_m;
         if !(clip.is_finite() && clip > 0.0) {
-            return bad(
+            return config_error(
                 "input.depth_clip_m",
                 format!("must be positive, got {clip}"),
             );
@@ -565,67 +582,75 @@ impl ModelConfig {
         if let ResizeMode::Crop { crop_size } = self.input.resize
             && crop_size == 0
         {
-            return bad("input.resize.crop_size", "must be positive".into());
+            return config_error("input.resize.crop_size", "must be positive".into());
         }
+        Ok(())
+    }
+
+    /// The neck's convolutions, the anchor reference size and the class names.
+    fn validate_neck_and_classes(&self) -> Result<(), ModelError> {
         let n = self.neck.convs_per_scale;
         if n.is_multiple_of(2) {
-            return bad(
+            return config_error(
                 "neck.convs_per_scale",
                 format!("must be odd (1x1, 3x3, ..., 1x1), got {n}"),
             );
         }
         let r = self.anchor_reference_size;
         if !(r.is_finite() && r > 0.0) {
-            return bad(
+            return config_error(
                 "anchor_reference_size",
                 format!("must be positive, got {r}"),
             );
         }
         for (i, name) in self.classes.iter().enumerate() {
             if name.trim().is_empty() {
-                return bad("classes", format!("class {i} has an empty name"));
+                return config_error("classes", format!("class {i} has an empty name"));
             }
             if self.classes[..i].contains(name) {
-                return bad("classes", format!("class {name:?} is listed twice"));
+                return config_error("classes", format!("class {name:?} is listed twice"));
             }
         }
-        let check_anchor = |field: &str, a: &[f64; 2]| {
-            if a.iter().all(|v| v.is_finite() && *v > 0.0) {
-                Ok(())
-            } else {
-                bad(field, format!("anchor {a:?} must have positive sides"))
-            }
-        };
+        Ok(())
+    }
+
+    /// The OD head, when enabled: its classes and anchors.
+    fn validate_od(&self) -> Result<(), ModelError> {
         if let Some(od) = self.od_head() {
             if self.classes.is_empty() {
-                return bad(
+                return config_error(
                     "classes",
                     "the OD head needs at least one class (or set `od.enabled = false` for GD-only)".into(),
                 );
             }
             if od.anchors.is_empty() || od.anchors.len() > 3 {
-                return bad(
+                return config_error(
                     "od.anchors",
                     format!("needs 1 to 3 scales, got {}", od.anchors.len()),
                 );
             }
             for (s, list) in od.anchors.iter().enumerate() {
                 if list.is_empty() {
-                    return bad("od.anchors", format!("scale {} has no anchor", s + 1));
+                    return config_error("od.anchors", format!("scale {} has no anchor", s + 1));
                 }
                 for a in list {
                     check_anchor("od.anchors", a)?;
                 }
             }
         }
+        Ok(())
+    }
+
+    /// The GD head: its scales, size anchors and orientations.
+    fn validate_gd(&self) -> Result<(), ModelError> {
         let gd = &self.gd;
         if gd.scales.is_empty() {
-            return bad("gd.scales", "needs at least one scale".into());
+            return config_error("gd.scales", "needs at least one scale".into());
         }
         if gd.scales.iter().any(|&s| !(1..=3).contains(&s))
             || gd.scales.windows(2).any(|w| w[0] >= w[1])
         {
-            return bad(
+            return config_error(
                 "gd.scales",
                 format!(
                     "must be strictly increasing values in 1..=3, got {:?}",
@@ -634,7 +659,7 @@ impl ModelConfig {
             );
         }
         if gd.size_anchors.len() != gd.scales.len() {
-            return bad(
+            return config_error(
                 "gd.size_anchors",
                 format!(
                     "needs one list per GD scale ({}), got {}",
@@ -645,7 +670,7 @@ impl ModelConfig {
         }
         for (i, list) in gd.size_anchors.iter().enumerate() {
             if list.is_empty() {
-                return bad(
+                return config_error(
                     "gd.size_anchors",
                     format!("GD scale {} has no size anchor", gd.scales[i]),
                 );
@@ -655,13 +680,13 @@ impl ModelConfig {
             }
         }
         if gd.orientations_deg.is_empty() {
-            return bad(
+            return config_error(
                 "gd.orientations_deg",
                 "needs at least one orientation".into(),
             );
         }
         if gd.orientations_deg.iter().any(|d| !d.is_finite()) {
-            return bad("gd.orientations_deg", "must be finite".into());
+            return config_error("gd.orientations_deg", "must be finite".into());
         }
         Ok(())
     }
@@ -692,6 +717,20 @@ pub struct GdAnchor {
     pub height: f64,
     /// Orientation, radians.
     pub theta: f64,
+}
+
+/// A config error naming `field`, as a result.
+fn config_error(field: &str, msg: String) -> Result<(), ModelError> {
+    Err(ModelError::config(field, msg))
+}
+
+/// Checks that anchor `a` of `field` has finite, positive sides.
+fn check_anchor(field: &str, a: &[f64; 2]) -> Result<(), ModelError> {
+    if a.iter().all(|v| v.is_finite() && *v > 0.0) {
+        Ok(())
+    } else {
+        config_error(field, format!("anchor {a:?} must have positive sides"))
+    }
 }
 
 #[cfg(test)]

@@ -24,14 +24,29 @@ pub fn seeded_net(
     device: &crate::Device,
     seed: u64,
 ) -> Result<MultiTaskNet, crate::ModelError> {
-    Ok(MultiTaskNet::new(cfg, device)?.map(&mut AllFloats(Rank1(seed))))
+    seeded_net_with_gain(cfg, device, seed, 1.0)
+}
+
+/// [`seeded_net`] with the weights of rank 2 and more multiplied by `gain`. At gain 1 the
+/// signal shrinks layer by layer (uniform weights in `±1 / sqrt(fan_in)` keep a third of
+/// the variance, leaky ReLU about half of that), so a deep network's scores hardly depend
+/// on the input: neighbouring cells score alike to the last digits and NMS keeps one of a
+/// tie. `sqrt(6)` keeps the variance through a convolution and leaky ReLU (He's gain), so
+/// the scores follow the image.
+pub fn seeded_net_with_gain(
+    cfg: &crate::ModelConfig,
+    device: &crate::Device,
+    seed: u64,
+    gain: f32,
+) -> Result<MultiTaskNet, crate::ModelError> {
+    Ok(MultiTaskNet::new(cfg, device)?.map(&mut AllFloats(Rank1(seed), gain)))
 }
 
 /// The mapper: a splitmix64 stream (deterministic, no generator crate needed).
 struct Rank1(u64);
 
 /// [`seeded_net`]'s mapper: every float tensor, rank 1 as [`Rank1`].
-struct AllFloats(Rank1);
+struct AllFloats(Rank1, f32);
 
 impl ModuleMapper for AllFloats {
     fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
@@ -41,7 +56,7 @@ impl ModuleMapper for AllFloats {
         param.map(|t| {
             let dims = t.dims();
             let fan_in: usize = dims[1..].iter().product();
-            let bound = 1.0 / (fan_in.max(1) as f32).sqrt();
+            let bound = self.1 / (fan_in.max(1) as f32).sqrt();
             let v: Vec<f32> = (0..dims.iter().product::<usize>())
                 .map(|_| (2.0 * self.0.next_unit() - 1.0) * bound)
                 .collect();

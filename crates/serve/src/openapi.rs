@@ -146,14 +146,18 @@ fn pose_request_schema(corners: &Value) -> Value {
         "additionalProperties": false, "oneOf": [four, nested]})
 }
 
-/// The document.
-pub fn document() -> Value {
-    let corners = json!({"type": "array", "minItems": 4, "maxItems": 4,
+/// The grasp rectangle's corners, as requests and answers give them.
+fn corners() -> Value {
+    json!({"type": "array", "minItems": 4, "maxItems": 4,
         "items": {"type": "array", "minItems": 2, "maxItems": 2, "items": num()},
-        "description": "[[x, y] x 4] image pixels; p0 -> p1 is the opening (closing axis), p1 -> p2 the jaw"});
+        "description": "[[x, y] x 4] image pixels; p0 -> p1 is the opening (closing axis), p1 -> p2 the jaw"})
+}
+
+/// The schemas of a scene: errors, poses, objects, relations, grasps and the pick plan.
+fn scene_schemas(corners: &Value) -> Value {
     let vec3 = json!({"type": "array", "items": num(), "minItems": 3, "maxItems": 3});
     let index = json!({"type": "integer", "minimum": 0});
-    let schemas = json!({
+    json!({
         "Error": object(json!({"error": object(json!({
             "status": {"type": "integer"},
             "field": nullable(json!({"type": "string"})),
@@ -211,6 +215,12 @@ pub fn document() -> Value {
         }), &["image", "target", "target_visible", "target_object", "order", "steps", "dropped_relations"]),
         "Timings": object(json!({"queue": num(), "preprocess": num(), "network": num(), "postprocess": num(), "total": num()}),
             &["queue", "preprocess", "network", "postprocess", "total"]),
+    })
+}
+
+/// The schemas of the requests and the answers that carry a scene.
+fn answer_schemas(corners: &Value) -> Value {
+    json!({
         "DetectResponse": object(json!({
             "image": {"type": "string"},
             "width": {"type": "integer"},
@@ -225,7 +235,7 @@ pub fn document() -> Value {
             "notes": {"type": "array", "items": {"type": "string"}}
         }), &["image", "width", "height", "min_score", "objects", "relations", "grasps", "plan", "batch_size", "timings_ms", "notes"]),
         "DetectJson": request_schema(false),
-        "PoseJson": pose_request_schema(&corners),
+        "PoseJson": pose_request_schema(corners),
         "PoseResponse": object(json!({
             "poses": {"type": "array", "items": object(json!({
                 "pose": nullable(r("GraspPose")),
@@ -248,7 +258,73 @@ pub fn document() -> Value {
             "limits": {"type": "object"},
             "version": {"type": "string"}
         }), &["weights", "backend", "classes", "input_size", "input_mode", "needs_depth", "max_batch", "config", "postprocess", "limits", "version"]),
-    });
+    })
+}
+
+/// Every schema of `components.schemas`, in the document's order.
+fn schemas() -> Value {
+    let corners = corners();
+    let mut all = serde_json::Map::new();
+    for part in [scene_schemas(&corners), answer_schemas(&corners)] {
+        if let Value::Object(m) = part {
+            all.extend(m);
+        }
+    }
+    Value::Object(all)
+}
+
+/// The document's `paths`: one entry per route of [`ROUTES`].
+fn paths() -> Value {
+    json!({
+        "/": {"get": {"operationId": "viewer", "summary": "The browser viewer (one self-contained page)",
+            "responses": {"200": {"description": "HTML", "content": {"text/html": {"schema": {"type": "string"}}}}}}},
+        "/healthz": {"get": {"operationId": "healthz", "summary": "Liveness",
+            "responses": {"200": {"description": "alive", "content": {"application/json": {"schema":
+                object(json!({"status": {"type": "string", "enum": ["ok"]}}), &["status"])}}}}}},
+        "/metrics": {"get": {"operationId": "metrics", "summary": "Prometheus text format: request counts by route and status, latency histogram, queue",
+            "responses": {"200": {"description": "metrics", "content": {"text/plain": {"schema": {"type": "string"}}}}}}},
+        "/openapi.json": {"get": {"operationId": "openapi", "summary": "This document",
+            "responses": {"200": {"description": "OpenAPI 3.0", "content": {"application/json": {"schema": {"type": "object"}}}}}}},
+        "/v1/model": {"get": {"operationId": "model", "summary": "The network served: configuration, classes, input size, backend, limits",
+            "responses": {"200": {"description": "the model", "content": {"application/json": {"schema": r("ModelInfo")}}}}}},
+        "/v1/pose": {"post": {
+            "operationId": "pose",
+            "summary": "Metric gripper poses for grasp rectangles the client has (its own detector, a simulator's ground truth): same depth, intrinsics, frames as /v1/detect; no network runs",
+            "requestBody": {"required": true, "content": {
+                "application/json": {"schema": r("PoseJson")}
+            }},
+            "responses": {
+                "200": {"description": "one answer per rectangle, in order", "content": {"application/json": {"schema": r("PoseResponse")}}},
+                "400": error_response("a field is wrong: `field` names it"),
+                "408": error_response("the request head or body did not arrive within --header-timeout / --body-timeout"),
+                "413": error_response("the body or the depth image is too large"),
+                "415": error_response("the body is not JSON"),
+                "503": busy(),
+            }
+        }},
+        "/v1/detect": {"post": {
+            "operationId": "detect",
+            "summary": "Detect objects, relations and grasps in one frame; plan the picks for a target; metric poses given depth and intrinsics",
+            "requestBody": {"required": true, "content": {
+                "application/json": {"schema": r("DetectJson")},
+                "multipart/form-data": {"schema": r("DetectForm"),
+                    "encoding": {"image": {"contentType": "image/png, image/jpeg"}, "depth": {"contentType": "image/png, image/tiff"}}}
+            }},
+            "responses": {
+                "200": {"description": "the scene", "content": {"application/json": {"schema": r("DetectResponse")}}},
+                "400": error_response("a field is wrong: `field` names it"),
+                "408": error_response("the request head or body did not arrive within --header-timeout / --body-timeout"),
+                "413": error_response("the body or an image is too large"),
+                "415": error_response("the body is neither JSON nor multipart"),
+                "503": busy(),
+                "504": error_response("the request took longer than the server's timeout")
+            }
+        }}
+    })
+}
+
+/// The document.
+pub fn document() -> Value {
     json!({
         "openapi": "3.0.3",
         "info": {
@@ -257,52 +333,7 @@ pub fn document() -> Value {
             "description": "Objects, \"lies on\" relations, pick plans and metric 6-DoF grasp poses from RGB-D frames. Frames: OpenCV camera frame (x right, y down, z forward, metres); camera_to_robot is the camera's pose in the robot base frame (p_robot = R p_cam + t); gripper x = closing axis (along the rectangle's p0 -> p1), z = approach (the optical axis, into the scene), y = z x x."
         },
         "servers": [{"url": "/"}],
-        "paths": {
-            "/": {"get": {"operationId": "viewer", "summary": "The browser viewer (one self-contained page)",
-                "responses": {"200": {"description": "HTML", "content": {"text/html": {"schema": {"type": "string"}}}}}}},
-            "/healthz": {"get": {"operationId": "healthz", "summary": "Liveness",
-                "responses": {"200": {"description": "alive", "content": {"application/json": {"schema":
-                    object(json!({"status": {"type": "string", "enum": ["ok"]}}), &["status"])}}}}}},
-            "/metrics": {"get": {"operationId": "metrics", "summary": "Prometheus text format: request counts by route and status, latency histogram, queue",
-                "responses": {"200": {"description": "metrics", "content": {"text/plain": {"schema": {"type": "string"}}}}}}},
-            "/openapi.json": {"get": {"operationId": "openapi", "summary": "This document",
-                "responses": {"200": {"description": "OpenAPI 3.0", "content": {"application/json": {"schema": {"type": "object"}}}}}}},
-            "/v1/model": {"get": {"operationId": "model", "summary": "The network served: configuration, classes, input size, backend, limits",
-                "responses": {"200": {"description": "the model", "content": {"application/json": {"schema": r("ModelInfo")}}}}}},
-            "/v1/pose": {"post": {
-                "operationId": "pose",
-                "summary": "Metric gripper poses for grasp rectangles the client has (its own detector, a simulator's ground truth): same depth, intrinsics, frames as /v1/detect; no network runs",
-                "requestBody": {"required": true, "content": {
-                    "application/json": {"schema": r("PoseJson")}
-                }},
-                "responses": {
-                    "200": {"description": "one answer per rectangle, in order", "content": {"application/json": {"schema": r("PoseResponse")}}},
-                    "400": error_response("a field is wrong: `field` names it"),
-                    "408": error_response("the request head or body did not arrive within --header-timeout / --body-timeout"),
-                    "413": error_response("the body or the depth image is too large"),
-                    "415": error_response("the body is not JSON"),
-                    "503": busy(),
-                }
-            }},
-            "/v1/detect": {"post": {
-                "operationId": "detect",
-                "summary": "Detect objects, relations and grasps in one frame; plan the picks for a target; metric poses given depth and intrinsics",
-                "requestBody": {"required": true, "content": {
-                    "application/json": {"schema": r("DetectJson")},
-                    "multipart/form-data": {"schema": r("DetectForm"),
-                        "encoding": {"image": {"contentType": "image/png, image/jpeg"}, "depth": {"contentType": "image/png, image/tiff"}}}
-                }},
-                "responses": {
-                    "200": {"description": "the scene", "content": {"application/json": {"schema": r("DetectResponse")}}},
-                    "400": error_response("a field is wrong: `field` names it"),
-                    "408": error_response("the request head or body did not arrive within --header-timeout / --body-timeout"),
-                    "413": error_response("the body or an image is too large"),
-                    "415": error_response("the body is neither JSON nor multipart"),
-                    "503": busy(),
-                    "504": error_response("the request took longer than the server's timeout")
-                }
-            }}
-        },
-        "components": {"schemas": schemas}
+        "paths": paths(),
+        "components": {"schemas": schemas()}
     })
 }

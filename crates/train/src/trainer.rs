@@ -653,10 +653,10 @@ impl SessionClock {
 /// `cfg.train.out`: `config.toml`, `split.tsv`, `checkpoints/{last,best}`, `metrics.csv`,
 /// `curves.png`.
 ///
-/// Steps: check the output folder, load the data and its split, start a new network or
-/// resume the `last` checkpoint, write the run's files, then per epoch: the optimiser
-/// steps (with Ctrl-C and `checkpoint_every_steps` checkpoints), validation, logs and
-/// checkpoints.
+/// Stages: check the output folder, load the data and its split ([`load_split`]), start a
+/// new network or resume the `last` checkpoint and write the run's files, then per epoch:
+/// the optimiser steps (with Ctrl-C and `checkpoint_every_steps` checkpoints), validation,
+/// logs and checkpoints; last the run's summary.
 ///
 /// A new run refuses an output folder that already holds one (resume it, or choose
 /// another folder); a resumed run must have the same model, optimiser, seed, batch and
@@ -667,9 +667,40 @@ pub fn train(
     mut opts: TrainOptions<'_>,
 ) -> Result<RunSummary, TrainError> {
     let session = Instant::now();
+    let data = prepare(cfg, config_path, &opts)?;
+    let (mut run, train_set) = Run::start(cfg, &data, &opts)?;
+    let maker = BatchMaker {
+        set: &train_set,
+        model: &cfg.model,
+        augment: &cfg.augment,
+        seed: cfg.train.seed,
+    };
+    let n_batches = train_set.len().div_ceil(cfg.train.batch);
+    let mut outcome = Outcome::Finished;
+    let mut clock = SessionClock(Instant::now());
+    while run.state.epochs_done < cfg.train.epochs {
+        let (epoch, lr, end) = run.train_epoch(&maker, n_batches, &mut opts, &mut clock)?;
+        if let StepEnd::Stop = end {
+            run.interrupt(epoch, n_batches)?;
+            outcome = Outcome::Interrupted;
+            break;
+        }
+        run.finish_epoch(epoch, lr, &mut clock)?;
+    }
+    Ok(run.finish(outcome, session))
+}
+
+/// The checks before anything is written: the config's paths, the output folder, the
+/// data and its split; on resume, the folder tidied and the configuration compared with
+/// the run's (refused, or recorded with `allow_config_change`).
+fn prepare(
+    cfg: &TrainConfig,
+    config_path: &Path,
+    opts: &TrainOptions<'_>,
+) -> Result<SplitData, TrainError> {
     cfg.check_paths(config_path)?;
-    let out = cfg.train.out.clone();
-    check_output(&out, opts.resume)?;
+    let out = &cfg.train.out;
+    check_output(out, opts.resume)?;
     let data = load_split(cfg)?;
     check_classes(&cfg.model, &data.dataset)?;
     if data.train_ids.is_empty() || data.test_ids.is_empty() {
@@ -679,10 +710,10 @@ pub fn train(
     }
     if opts.resume {
         // What a killed session left: temporary folders and files, a stale `.old`.
-        crate::checkpoint_dir::tidy(&out)?;
+        crate::checkpoint_dir::tidy(out)?;
     }
     if opts.resume && out.join("config.toml").is_file() {
-        let changes = config_changes(&out, cfg)?;
+        let changes = config_changes(out, cfg)?;
         if !changes.is_empty() && !opts.allow_config_change {
             return Err(TrainError::Run(format!(
                 "cannot resume {}: the configuration differs from the run's in more than \
@@ -693,44 +724,60 @@ pub fn train(
             )));
         }
         if !changes.is_empty() {
-            record_config_changes(&out, &changes)?;
+            record_config_changes(out, &changes)?;
         }
     }
-    let device = device_from_name(&cfg.train.device)?.autodiff();
-    mtgrasp_model::gemm_conv::set_training_conv(cfg.train.conv);
-    let (net, optim, state) = start_or_resume(cfg, &data, &device, opts.resume)?;
-    write_run_files(cfg, &data)?;
+    Ok(data)
+}
 
-    let train_set = SampleSet::new(pick(&data.dataset, &data.train_ids), cfg.train.cache_images);
-    let test = SampleSet::new(pick(&data.dataset, &data.test_ids), cfg.train.cache_images);
-    let mut run = Run {
-        cfg,
-        out: out.clone(),
-        device,
-        net,
-        optim,
-        state,
-        dataset: &data.dataset,
-        test,
-        quiet: opts.quiet,
-    };
-    run.announce(&data, opts.resume);
-    let maker = BatchMaker {
-        set: &train_set,
-        model: &cfg.model,
-        augment: &cfg.augment,
-        seed: cfg.train.seed,
-    };
-    let batch = cfg.train.batch;
-    let n_batches = train_set.len().div_ceil(batch);
-    let mut outcome = Outcome::Finished;
-    let mut clock = SessionClock(Instant::now());
-    while run.state.epochs_done < cfg.train.epochs {
-        let epoch = run.state.epochs_done;
+impl<'a> Run<'a> {
+    /// Starts the run on its device: a new network or the `last` checkpoint resumed, the
+    /// run's files written, the training and test images, the run announced. Returns the
+    /// run and the training images.
+    fn start(
+        cfg: &'a TrainConfig,
+        data: &'a SplitData,
+        opts: &TrainOptions<'_>,
+    ) -> Result<(Self, SampleSet), TrainError> {
+        let device = device_from_name(&cfg.train.device)?.autodiff();
+        mtgrasp_model::gemm_conv::set_training_conv(cfg.train.conv);
+        let (net, optim, state) = start_or_resume(cfg, data, &device, opts.resume)?;
+        write_run_files(cfg, data)?;
+        let train_set =
+            SampleSet::new(pick(&data.dataset, &data.train_ids), cfg.train.cache_images);
+        let test = SampleSet::new(pick(&data.dataset, &data.test_ids), cfg.train.cache_images);
+        let run = Run {
+            cfg,
+            out: cfg.train.out.clone(),
+            device,
+            net,
+            optim,
+            state,
+            dataset: &data.dataset,
+            test,
+            quiet: opts.quiet,
+        };
+        run.announce(data, opts.resume);
+        Ok((run, train_set))
+    }
+
+    /// The optimiser steps of the next epoch (from where a resumed run stopped within
+    /// it), behind a progress bar, with the step hook, Ctrl-C and the
+    /// `checkpoint_every_steps` checkpoints. Returns the epoch, its learning rate and how
+    /// the steps ended.
+    fn train_epoch(
+        &mut self,
+        maker: &BatchMaker<'_>,
+        n_batches: usize,
+        opts: &mut TrainOptions<'_>,
+        clock: &mut SessionClock,
+    ) -> Result<(u32, f64, StepEnd), TrainError> {
+        let cfg = self.cfg;
+        let epoch = self.state.epochs_done;
         let lr = cfg.schedule.lr_at(cfg.optim.lr(), epoch);
-        run.state.lr = lr;
-        let order = epoch_order(cfg.train.seed, epoch, train_set.len());
-        let first = run.state.batches_done;
+        self.state.lr = lr;
+        let order = epoch_order(cfg.train.seed, epoch, maker.set.len());
+        let first = self.state.batches_done;
         let pb = progress_bar(
             opts.quiet,
             cfg.train.progress,
@@ -740,83 +787,95 @@ pub fn train(
         );
         pb.set_position(first as u64);
         let epoch_start = Instant::now();
-        let seconds_before = run.state.progress.seconds;
+        let seconds_before = self.state.progress.seconds;
         let mut end = StepEnd::Continue;
-        maker.run_epoch(epoch, &order, batch, first, cfg.train.prefetch, |b| {
-            let t = Instant::now();
-            let images = b.items.len();
-            let index = b.index;
-            let values = run.step(b, epoch, lr)?;
-            let logged = logged_terms(&cfg.model, &values);
-            run.state.progress.add(&logged, images);
-            run.state.progress.seconds = seconds_before + epoch_start.elapsed().as_secs_f64();
-            let total = f64::from(values.total);
-            let rate = images as f64 / t.elapsed().as_secs_f64().max(1e-9);
-            let mean = run
-                .state
-                .progress
-                .means()
-                .first()
-                .map_or(total, |(_, v)| *v);
-            pb.set_message(format!(
-                "loss {mean:.4} (batch {total:.4})  {rate:.1} img/s"
-            ));
-            pb.inc(1);
-            if let Some(f) = opts.on_step.as_mut() {
-                f(&StepInfo {
-                    epoch,
-                    batch: index,
-                    step: run.state.step,
-                    loss: total,
-                });
-            }
-            if opts.stop.load(Ordering::SeqCst) {
-                end = StepEnd::Stop;
-                return Ok(false);
-            }
-            let every = cfg.train.checkpoint_every_steps;
-            if every > 0
-                && run.state.step.is_multiple_of(every)
-                && run.state.batches_done < n_batches
-            {
-                clock.bank(&mut run.state);
-                run.save_last()?;
-            }
-            Ok(true)
-        })?;
+        maker.run_epoch(
+            epoch,
+            &order,
+            cfg.train.batch,
+            first,
+            cfg.train.prefetch,
+            |b| {
+                let t = Instant::now();
+                let images = b.items.len();
+                let index = b.index;
+                let values = self.step(b, epoch, lr)?;
+                let logged = logged_terms(&cfg.model, &values);
+                self.state.progress.add(&logged, images);
+                self.state.progress.seconds = seconds_before + epoch_start.elapsed().as_secs_f64();
+                let total = f64::from(values.total);
+                let rate = images as f64 / t.elapsed().as_secs_f64().max(1e-9);
+                let mean = self
+                    .state
+                    .progress
+                    .means()
+                    .first()
+                    .map_or(total, |(_, v)| *v);
+                pb.set_message(format!(
+                    "loss {mean:.4} (batch {total:.4})  {rate:.1} img/s"
+                ));
+                pb.inc(1);
+                if let Some(f) = opts.on_step.as_mut() {
+                    f(&StepInfo {
+                        epoch,
+                        batch: index,
+                        step: self.state.step,
+                        loss: total,
+                    });
+                }
+                if opts.stop.load(Ordering::SeqCst) {
+                    end = StepEnd::Stop;
+                    return Ok(false);
+                }
+                let every = cfg.train.checkpoint_every_steps;
+                if every > 0
+                    && self.state.step.is_multiple_of(every)
+                    && self.state.batches_done < n_batches
+                {
+                    clock.bank(&mut self.state);
+                    self.save_last()?;
+                }
+                Ok(true)
+            },
+        )?;
         pb.finish_and_clear();
-        clock.bank(&mut run.state);
-        if let StepEnd::Stop = end {
-            run.save_last()?;
-            outcome = Outcome::Interrupted;
-            run.say(&format!(
-                "interrupted after step {} (epoch {}, batch {}/{}); checkpoint saved in {}",
-                run.state.step,
-                epoch + 1,
-                run.state.batches_done,
-                n_batches,
-                checkpoint_dir(&out, "last").display()
-            ));
-            break;
-        }
-        run.finish_epoch(epoch, lr, &mut clock)?;
+        clock.bank(&mut self.state);
+        Ok((epoch, lr, end))
     }
-    if outcome == Outcome::Finished
-        && let Some(b) = &run.state.best
-    {
-        run.say(&format!(
-            "done: best {} {:.1}% at epoch {} ({}), {:.0} s in all",
-            b.metric,
-            100.0 * b.value,
-            b.epoch,
-            checkpoint_dir(&out, "best").display(),
-            run.state.elapsed_seconds
+
+    /// Stopped from outside within `epoch`: saves `last` and says where the run stopped.
+    fn interrupt(&self, epoch: u32, n_batches: usize) -> Result<(), TrainError> {
+        self.save_last()?;
+        self.say(&format!(
+            "interrupted after step {} (epoch {}, batch {}/{}); checkpoint saved in {}",
+            self.state.step,
+            epoch + 1,
+            self.state.batches_done,
+            n_batches,
+            checkpoint_dir(&self.out, "last").display()
         ));
+        Ok(())
     }
-    Ok(RunSummary {
-        out,
-        outcome,
-        state: run.state,
-        session_seconds: session.elapsed().as_secs_f64(),
-    })
+
+    /// The run's summary; a finished run with a best checkpoint says where it is.
+    fn finish(self, outcome: Outcome, session: Instant) -> RunSummary {
+        if outcome == Outcome::Finished
+            && let Some(b) = &self.state.best
+        {
+            self.say(&format!(
+                "done: best {} {:.1}% at epoch {} ({}), {:.0} s in all",
+                b.metric,
+                100.0 * b.value,
+                b.epoch,
+                checkpoint_dir(&self.out, "best").display(),
+                self.state.elapsed_seconds
+            ));
+        }
+        RunSummary {
+            out: self.out,
+            outcome,
+            state: self.state,
+            session_seconds: session.elapsed().as_secs_f64(),
+        }
+    }
 }

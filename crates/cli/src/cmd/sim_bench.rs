@@ -168,8 +168,66 @@ impl Perception for ModelPerception<'_> {
     }
 }
 
+/// A sim-bench run as it goes through its stages: the arguments resolved (the bench, the
+/// variants, the trials, the network's file), then the output folder, the network, the
+/// journal, the trials variant by variant and the table.
+struct SimBench<'a> {
+    /// The command line.
+    a: &'a SimBenchArgs,
+    /// The bench the arguments describe.
+    cfg: BenchConfig,
+    /// The perception variants, each once, in the order first given.
+    variants: Vec<String>,
+    /// Every trial of the run, in table order.
+    specs: Vec<TrialSpec>,
+    /// The network's weights (--weights or the built-in pile model), when a variant needs
+    /// one.
+    weights: Option<PathBuf>,
+}
+
+/// The output folder checked and the run's settings known.
+struct Folder {
+    /// What the records depend on, as stored in the run file.
+    settings: RunSettings,
+    /// Whether an interrupted run in --out is finished (--resume on a folder holding one).
+    resuming: bool,
+    /// The network's weights file, resolved.
+    network: Option<PathBuf>,
+}
+
+/// The trials finished before (by variant and id) and the journal that takes the new ones.
+struct Started {
+    /// The trial journal (trials.jsonl) the run appends to.
+    journal: Journal,
+    /// The trials finished by an earlier, interrupted run, by variant and id.
+    done: BTreeMap<(String, String), StoredTrial>,
+}
+
 /// Runs the subcommand.
 pub fn run(a: SimBenchArgs) -> anyhow::Result<ExitCode> {
+    let bench = SimBench::resolve(&a)?;
+    let folder = bench.check_folder()?;
+    let predictor = bench.load_network(folder.network.as_deref())?;
+    let started = bench.start(&folder)?;
+    let lines = Mutex::new(BTreeMap::new());
+    let mut all: Vec<(String, Vec<TrialRecord>)> = Vec::new();
+    for v in &bench.variants {
+        let records = bench.run_variant(v, predictor.as_ref(), &started, &lines)?;
+        all.push((v.clone(), records));
+    }
+    bench.write_trials(started, lines)?;
+    let (table, json) = bench.write_table(&all)?;
+    if a.json {
+        println!("{json}");
+    } else {
+        print!("{table}");
+        println!("records: {}", a.out.join("trials.jsonl").display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The bench the arguments describe (tasks, counts, gripper, classes), validated.
+fn bench_config(a: &SimBenchArgs) -> anyhow::Result<BenchConfig> {
     let mut cfg = BenchConfig::new(a.size.0, a.size.1)?;
     let mut tasks = Vec::new();
     for t in &a.tasks {
@@ -205,6 +263,12 @@ pub fn run(a: SimBenchArgs) -> anyhow::Result<ExitCode> {
         };
     }
     cfg.validate()?;
+    Ok(cfg)
+}
+
+/// The perception variants of --perception (default: all three with --weights, else the
+/// oracle), each once, in the order first given.
+fn perception_variants(a: &SimBenchArgs) -> anyhow::Result<Vec<String>> {
     let mut variants: Vec<String> = if a.perception.is_empty() {
         if a.weights.is_some() {
             vec!["model".into(), "oracle".into(), "no-reasoning".into()]
@@ -225,134 +289,196 @@ pub fn run(a: SimBenchArgs) -> anyhow::Result<ExitCode> {
             bail!("unknown perception {v:?} (model, oracle, no-reasoning)");
         }
     }
-    let needs_model = variants.iter().any(|v| v != "oracle");
-    let specs = trial_specs(&cfg);
-    for id in &a.record {
-        if !specs.iter().any(|s| &s.id == id) {
-            bail!("--record {id:?} is not a trial of this run (ids look like cs-3-000)");
+    Ok(variants)
+}
+
+impl<'a> SimBench<'a> {
+    /// Resolves the arguments: the bench, the variants, the trials (--record checked
+    /// against them) and, when a variant needs one, the network (--weights, or the
+    /// built-in pile model, said on stderr).
+    fn resolve(a: &'a SimBenchArgs) -> anyhow::Result<Self> {
+        let cfg = bench_config(a)?;
+        let variants = perception_variants(a)?;
+        let needs_model = variants.iter().any(|v| v != "oracle");
+        let specs = trial_specs(&cfg);
+        for id in &a.record {
+            if !specs.iter().any(|s| &s.id == id) {
+                bail!("--record {id:?} is not a trial of this run (ids look like cs-3-000)");
+            }
         }
+        // The network: --weights, or the built-in pile model.
+        let weights = if needs_model {
+            let (w, note) = crate::cmd::weights_or_builtin_note(
+                a.weights.clone(),
+                mtgrasp_infer::BuiltinModel::VmrdSim,
+                Some("sim-bench's piles are VMRD-like"),
+            )?;
+            if let Some(note) = note {
+                eprintln!("{note}");
+            }
+            Some(w)
+        } else {
+            None
+        };
+        Ok(Self {
+            a,
+            cfg,
+            variants,
+            specs,
+            weights,
+        })
     }
-    // The network: --weights, or the built-in pile model.
-    let weights = if needs_model {
-        let (w, note) = crate::cmd::weights_or_builtin_note(
-            a.weights.clone(),
-            mtgrasp_infer::BuiltinModel::VmrdSim,
-            Some("sim-bench's piles are VMRD-like"),
+
+    /// Checks the output folder before any work (one run's, `mtgrasp_data::outputs`) and
+    /// the run's settings; on --resume, refuses settings that differ from the stored run's.
+    fn check_folder(&self) -> anyhow::Result<Folder> {
+        let a = self.a;
+        let state = check_run_folder(
+            &a.out,
+            &RunFolderRule {
+                command: "sim-bench",
+                flag: "--out",
+                run_file: RUN_FILE,
+                resume: a.resume,
+                force: a.force,
+                resume_without_run_file: false,
+            },
         )?;
-        if let Some(note) = note {
-            eprintln!("{note}");
+        let mut outputs = OutputPlan::new("sim-bench", true);
+        if let Some(w) = &self.weights {
+            outputs.input("--weights", w);
         }
-        Some(w)
-    } else {
-        None
-    };
-    // The output folder, before any work: one run's (mtgrasp_data::outputs).
-    let state = check_run_folder(
-        &a.out,
-        &RunFolderRule {
-            command: "sim-bench",
-            flag: "--out",
-            run_file: RUN_FILE,
-            resume: a.resume,
-            force: a.force,
-            resume_without_run_file: false,
-        },
-    )?;
-    let mut outputs = OutputPlan::new("sim-bench", true);
-    if let Some(w) = &weights {
-        outputs.input("--weights", w);
-    }
-    let names = [RUN_FILE, TRIALS_FILE, "table.md", "summary.json"];
-    outputs.folder("--out", &a.out, names.map(|n| (n.to_string(), None)));
-    outputs.check()?;
-    // What the records depend on besides the bench: the network's file and content, the
-    // device.
-    let mut other = BTreeMap::new();
-    let network = match &weights {
-        Some(w) => {
-            let file = mtgrasp_infer::weights::resolve_weights(w)
-                .with_context(|| format!("--weights {}", w.display()))?;
-            let shown = file.canonicalize().unwrap_or_else(|_| file.clone());
-            other.insert("weights".to_string(), shown.display().to_string());
-            other.insert("weights content".to_string(), file_digest(&file)?);
-            other.insert("device".to_string(), a.device.trim().to_ascii_lowercase());
-            Some(file)
-        }
-        None => None,
-    };
-    let settings = RunSettings::new(cfg.clone(), variants.clone(), a.record.clone(), other);
-    let resuming = a.resume && state == RunFolder::HoldsRun;
-    if resuming {
-        let stored = read_run_file(&a.out)?;
-        let differ = stored.differences(&settings);
-        if !differ.is_empty() {
-            bail!(
-                "{}: the run in this folder was made with {}; --resume needs the same \
-                 settings (or choose another folder)",
-                a.out.join(RUN_FILE).display(),
-                differ.join(", ")
-            );
-        }
-    }
-    let predictor = match &network {
-        Some(file) => {
-            let device = mtgrasp_model::device_from_name(&a.device)?;
-            let (p, file) = Predictor::load(file, device, PostprocessConfig::default())
-                .with_context(|| format!("loading --weights {}", file.display()))?;
-            if !a.quiet {
-                eprintln!("network: {}", file.display());
-            }
-            Some(Mutex::new(p))
-        }
-        None => None,
-    };
-    if !resuming {
-        // A new run (or one started over with --force): no table of another run is left
-        // beside its records.
-        for stale in ["table.md", "summary.json"] {
-            let p = a.out.join(stale);
-            if p.is_file() {
-                std::fs::remove_file(&p).with_context(|| format!("removing {}", p.display()))?;
-            }
-        }
-        write_run_file(&a.out, &settings)?;
-    }
-    let (journal, stored) = Journal::open(&a.out, resuming)?;
-    // The trials finished before, by variant and id.
-    let mut done: BTreeMap<(String, String), StoredTrial> = BTreeMap::new();
-    for t in stored {
-        let key = (t.record.variant.clone(), t.record.id.clone());
-        let known = variants.contains(&key.0) && specs.iter().any(|s| s.id == key.1);
-        if !known {
-            bail!(
-                "{}: trial {} of perception {} is not part of this run",
-                a.out.join(TRIALS_FILE).display(),
-                key.1,
-                key.0
-            );
-        }
-        done.insert(key, t);
-    }
-    if resuming && !a.quiet && !a.json {
-        eprintln!(
-            "resuming {}: {} of {} trials already finished",
-            a.out.display(),
-            done.len(),
-            specs.len() * variants.len()
+        let names = [RUN_FILE, TRIALS_FILE, "table.md", "summary.json"];
+        outputs.folder("--out", &a.out, names.map(|n| (n.to_string(), None)));
+        outputs.check()?;
+        let (network, other) = self.network_identity()?;
+        let settings = RunSettings::new(
+            self.cfg.clone(),
+            self.variants.clone(),
+            a.record.clone(),
+            other,
         );
+        let resuming = a.resume && state == RunFolder::HoldsRun;
+        if resuming {
+            let stored = read_run_file(&a.out)?;
+            let differ = stored.differences(&settings);
+            if !differ.is_empty() {
+                bail!(
+                    "{}: the run in this folder was made with {}; --resume needs the same \
+                     settings (or choose another folder)",
+                    a.out.join(RUN_FILE).display(),
+                    differ.join(", ")
+                );
+            }
+        }
+        Ok(Folder {
+            settings,
+            resuming,
+            network,
+        })
     }
-    let oracle = Oracle {
-        jaw_size: cfg.gripper().jaw_size,
-    };
-    let lines: Mutex<BTreeMap<(String, String), String>> = Mutex::new(BTreeMap::new());
-    let mut all: Vec<(String, Vec<TrialRecord>)> = Vec::new();
-    for v in &variants {
+
+    /// The network's weights file and what the records depend on besides the bench: the
+    /// network's file and content, the device.
+    fn network_identity(&self) -> anyhow::Result<(Option<PathBuf>, BTreeMap<String, String>)> {
+        let mut other = BTreeMap::new();
+        let network = match &self.weights {
+            Some(w) => {
+                let file = mtgrasp_infer::weights::resolve_weights(w)
+                    .with_context(|| format!("--weights {}", w.display()))?;
+                let shown = file.canonicalize().unwrap_or_else(|_| file.clone());
+                other.insert("weights".to_string(), shown.display().to_string());
+                other.insert("weights content".to_string(), file_digest(&file)?);
+                other.insert(
+                    "device".to_string(),
+                    self.a.device.trim().to_ascii_lowercase(),
+                );
+                Some(file)
+            }
+            None => None,
+        };
+        Ok((network, other))
+    }
+
+    /// Loads the network on --device, when there is one.
+    fn load_network(&self, network: Option<&Path>) -> anyhow::Result<Option<Mutex<Predictor>>> {
+        let Some(file) = network else {
+            return Ok(None);
+        };
+        let device = mtgrasp_model::device_from_name(&self.a.device)?;
+        let (p, file) = Predictor::load(file, device, PostprocessConfig::default())
+            .with_context(|| format!("loading --weights {}", file.display()))?;
+        if !self.a.quiet {
+            eprintln!("network: {}", file.display());
+        }
+        Ok(Some(Mutex::new(p)))
+    }
+
+    /// Starts the run in --out (a new one: the stale table removed, the run file written)
+    /// or opens the interrupted one, and reads the trials it finished.
+    fn start(&self, folder: &Folder) -> anyhow::Result<Started> {
+        let a = self.a;
+        if !folder.resuming {
+            // A new run (or one started over with --force): no table of another run is left
+            // beside its records.
+            for stale in ["table.md", "summary.json"] {
+                let p = a.out.join(stale);
+                if p.is_file() {
+                    std::fs::remove_file(&p)
+                        .with_context(|| format!("removing {}", p.display()))?;
+                }
+            }
+            write_run_file(&a.out, &folder.settings)?;
+        }
+        let (journal, stored) = Journal::open(&a.out, folder.resuming)?;
+        // The trials finished before, by variant and id.
+        let mut done: BTreeMap<(String, String), StoredTrial> = BTreeMap::new();
+        for t in stored {
+            let key = (t.record.variant.clone(), t.record.id.clone());
+            let known = self.variants.contains(&key.0) && self.specs.iter().any(|s| s.id == key.1);
+            if !known {
+                bail!(
+                    "{}: trial {} of perception {} is not part of this run",
+                    a.out.join(TRIALS_FILE).display(),
+                    key.1,
+                    key.0
+                );
+            }
+            done.insert(key, t);
+        }
+        if folder.resuming && !a.quiet && !a.json {
+            eprintln!(
+                "resuming {}: {} of {} trials already finished",
+                a.out.display(),
+                done.len(),
+                self.specs.len() * self.variants.len()
+            );
+        }
+        Ok(Started { journal, done })
+    }
+
+    /// Runs the trials of variant `v` not finished before, each journalled (its line kept in
+    /// `lines`) as it finishes, behind a progress bar; returns all its records, the earlier
+    /// ones included, in table order.
+    fn run_variant(
+        &self,
+        v: &str,
+        predictor: Option<&Mutex<Predictor>>,
+        started: &Started,
+        lines: &Mutex<BTreeMap<(String, String), String>>,
+    ) -> anyhow::Result<Vec<TrialRecord>> {
+        let a = self.a;
+        let specs = &self.specs;
+        let done = &started.done;
+        let oracle = Oracle {
+            jaw_size: self.cfg.gripper().jaw_size,
+        };
         let model;
-        let perception: &dyn Perception = match v.as_str() {
+        let perception: &dyn Perception = match v {
             "oracle" => &oracle,
             name => {
                 model = ModelPerception {
-                    predictor: predictor.as_ref().context("no network")?,
+                    predictor: predictor.context("no network")?,
                     reasoning: name == "model",
                 };
                 &model
@@ -360,7 +486,7 @@ pub fn run(a: SimBenchArgs) -> anyhow::Result<ExitCode> {
         };
         let todo: Vec<TrialSpec> = specs
             .iter()
-            .filter(|s| !done.contains_key(&(v.clone(), s.id.clone())))
+            .filter(|s| !done.contains_key(&(v.to_string(), s.id.clone())))
             .cloned()
             .collect();
         let bar = if a.quiet || a.json {
@@ -374,7 +500,7 @@ pub fn run(a: SimBenchArgs) -> anyhow::Result<ExitCode> {
             )?
             .progress_chars("=> "),
         );
-        bar.set_prefix(v.clone());
+        bar.set_prefix(v.to_string());
         bar.set_position((specs.len() - todo.len()) as u64);
         let t0 = Instant::now();
         let out = &a.out;
@@ -384,14 +510,14 @@ pub fn run(a: SimBenchArgs) -> anyhow::Result<ExitCode> {
                 .then(|| out.join("trials").join(&s.id).join(v))
         };
         let finished = |r: &TrialRecord| -> Result<(), mtgrasp_sim::SimError> {
-            let line = journal.append(r)?;
+            let line = started.journal.append(r)?;
             if let Ok(mut l) = lines.lock() {
                 l.insert((r.variant.clone(), r.id.clone()), line);
             }
             bar.inc(1);
             Ok(())
         };
-        let new = run_trials(&cfg, &todo, perception, a.threads, &record, &finished)?;
+        let new = run_trials(&self.cfg, &todo, perception, a.threads, &record, &finished)?;
         bar.finish_and_clear();
         if !a.quiet && !a.json {
             eprintln!(
@@ -402,44 +528,74 @@ pub fn run(a: SimBenchArgs) -> anyhow::Result<ExitCode> {
         }
         let mut new: BTreeMap<String, TrialRecord> =
             new.into_iter().map(|r| (r.id.clone(), r)).collect();
-        let records: Vec<TrialRecord> = specs
+        Ok(specs
             .iter()
             .filter_map(|s| {
                 new.remove(&s.id).or_else(|| {
-                    done.get(&(v.clone(), s.id.clone()))
+                    done.get(&(v.to_string(), s.id.clone()))
                         .map(|t| t.record.clone())
                 })
             })
-            .collect();
-        all.push((v.clone(), records));
+            .collect())
     }
-    // The records in table order (variant by variant, trial by trial), each line as it was
-    // journalled: the file an uninterrupted run writes.
-    let lines = lines
-        .into_inner()
-        .map_err(|_| anyhow::anyhow!("the records' lock is poisoned"))?;
-    let mut ordered: Vec<&str> = Vec::with_capacity(specs.len() * variants.len());
-    for v in &variants {
-        for s in &specs {
-            let key = (v.clone(), s.id.clone());
-            let line = lines
-                .get(&key)
-                .map(String::as_str)
-                .or_else(|| done.get(&key).map(|t| t.line.as_str()))
-                .with_context(|| format!("no record of trial {} of {v}", s.id))?;
-            ordered.push(line);
+
+    /// Writes trials.jsonl anew: the records in table order (variant by variant, trial by
+    /// trial), each line as it was journalled: the file an uninterrupted run writes.
+    fn write_trials(
+        &self,
+        started: Started,
+        lines: Mutex<BTreeMap<(String, String), String>>,
+    ) -> anyhow::Result<()> {
+        let Started { journal, done } = started;
+        let lines = lines
+            .into_inner()
+            .map_err(|_| anyhow::anyhow!("the records' lock is poisoned"))?;
+        let mut ordered: Vec<&str> = Vec::with_capacity(self.specs.len() * self.variants.len());
+        for v in &self.variants {
+            for s in &self.specs {
+                let key = (v.clone(), s.id.clone());
+                let line = lines
+                    .get(&key)
+                    .map(String::as_str)
+                    .or_else(|| done.get(&key).map(|t| t.line.as_str()))
+                    .with_context(|| format!("no record of trial {} of {v}", s.id))?;
+                ordered.push(line);
+            }
         }
+        drop(journal);
+        write_trials(&self.a.out, ordered)?;
+        Ok(())
     }
-    drop(journal);
-    write_trials(&a.out, ordered)?;
-    let summaries: Vec<(String, VariantSummary)> = all
-        .iter()
-        .map(|(v, rs)| (v.clone(), summarise(rs)))
-        .collect();
-    let table = table_text(&summaries);
-    write_atomic_bytes(&a.out.join("table.md"), table.as_bytes())?;
+
+    /// Writes table.md and summary.json from every variant's records; returns the table's
+    /// text and the `{"variant": {"cs": {"3": {"trials", "success"}}}}` JSON.
+    fn write_table(
+        &self,
+        all: &[(String, Vec<TrialRecord>)],
+    ) -> anyhow::Result<(String, serde_json::Value)> {
+        let out = &self.a.out;
+        let summaries: Vec<(String, VariantSummary)> = all
+            .iter()
+            .map(|(v, rs)| (v.clone(), summarise(rs)))
+            .collect();
+        let table = table_text(&summaries);
+        write_atomic_bytes(&out.join("table.md"), table.as_bytes())?;
+        let json = summary_json(&summaries)?;
+        write_atomic_bytes(
+            &out.join("summary.json"),
+            serde_json::to_string_pretty(
+                &serde_json::json!({"table": json, "summaries": summaries.iter().map(|(v, s)| (v.clone(), s)).collect::<BTreeMap<_, _>>()}),
+            )?
+            .as_bytes(),
+        )?;
+        Ok((table, json))
+    }
+}
+
+/// `{"variant": {"cs": {"3": {"trials", "success"}}}}` of the summaries.
+fn summary_json(summaries: &[(String, VariantSummary)]) -> anyhow::Result<serde_json::Value> {
     let mut json = serde_json::Map::new();
-    for (v, s) in &summaries {
+    for (v, s) in summaries {
         let mut tasks = serde_json::Map::new();
         for (t, m) in &s.cells {
             let cells: BTreeMap<String, serde_json::Value> = m
@@ -455,19 +611,5 @@ pub fn run(a: SimBenchArgs) -> anyhow::Result<ExitCode> {
         }
         json.insert(v.clone(), serde_json::Value::Object(tasks));
     }
-    let json = serde_json::Value::Object(json);
-    write_atomic_bytes(
-        &a.out.join("summary.json"),
-        serde_json::to_string_pretty(
-            &serde_json::json!({"table": json, "summaries": summaries.iter().map(|(v, s)| (v.clone(), s)).collect::<BTreeMap<_, _>>()}),
-        )?
-        .as_bytes(),
-    )?;
-    if a.json {
-        println!("{json}");
-    } else {
-        print!("{table}");
-        println!("records: {}", a.out.join("trials.jsonl").display());
-    }
-    Ok(ExitCode::SUCCESS)
+    Ok(serde_json::Value::Object(json))
 }
