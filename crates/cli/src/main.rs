@@ -44,6 +44,9 @@ enum Command {
     SimBench(cmd::sim_bench::SimBenchArgs),
     /// The whole pipeline on built-in synthetic data: synth, train, predict, eval, plan.
     Demo(cmd::demo::DemoArgs),
+    /// Choose a pile network's relation threshold and object-score gate on validation
+    /// piles; writes the calibration.toml that travels with its weights.
+    Calibrate(cmd::calibrate::CalibrateArgs),
     /// Write a trained network as an ONNX graph (batch norm folded).
     Export(cmd::export::ExportArgs),
     /// Time the forward pass of burn, ONNX Runtime and PyTorch in one run, a training
@@ -66,6 +69,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         Command::Synth(a) => cmd::synth::run(a),
         Command::SimBench(a) => cmd::sim_bench::run(a),
         Command::Demo(a) => cmd::demo::run(a),
+        Command::Calibrate(a) => cmd::calibrate::run(a),
         Command::Export(a) => cmd::export::run(a),
         Command::Bench(a) => cmd::bench::run(a),
     }

@@ -98,6 +98,11 @@ impl RunSettings {
             b.min_score.to_string(),
         );
         differ(
+            "grasp min score",
+            format!("{:?}", a.grasp_min_score),
+            format!("{:?}", b.grasp_min_score),
+        );
+        differ(
             "max opening",
             a.gripper().max_opening.to_string(),
             b.gripper().max_opening.to_string(),

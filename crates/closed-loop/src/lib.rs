@@ -179,6 +179,11 @@ pub struct BenchConfig {
     pub max_failures_in_a_row: u32,
     /// Objects and grasps scoring above this are acted on (the planner's view).
     pub min_score: f32,
+    /// Grasps scoring above this are acted on, when set (else [`BenchConfig::min_score`]):
+    /// a calibrated network plans with an object's best paired grasp below the objects'
+    /// gate.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grasp_min_score: Option<f32>,
     /// How the robot moves (its fingers are the pile's gripper, [`BenchConfig::gripper`]).
     pub robot: RobotConfig,
     /// The piles (kind and object count are set per trial); its `grasps.gripper` is the
@@ -214,6 +219,7 @@ impl BenchConfig {
             max_moves: 10,
             max_failures_in_a_row: 2,
             min_score: 0.25,
+            grasp_min_score: None,
             robot,
             pile,
             target_classes: Some(DEFAULT_TARGET_CLASSES.map(String::from).to_vec()),
@@ -250,6 +256,11 @@ impl BenchConfig {
         }
         if !(0.0..=1.0).contains(&self.min_score) {
             return Err(SimError::invalid("min score must be within 0..1"));
+        }
+        if let Some(g) = self.grasp_min_score
+            && !(0.0..=1.0).contains(&g)
+        {
+            return Err(SimError::invalid("grasp min score must be within 0..1"));
         }
         self.robot.validate(self.gripper())?;
         self.pile.validate()

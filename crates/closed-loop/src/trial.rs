@@ -448,7 +448,8 @@ impl<'a> Trial<'a> {
             .perception
             .perceive(&obs)
             .map_err(|e| SimError::invalid(format!("perception {name}: {e}")))?;
-        let view = ConfidentView::new(&scene, self.cfg.min_score)
+        let grasp_gate = self.cfg.grasp_min_score.unwrap_or(self.cfg.min_score);
+        let view = ConfidentView::with_gates(&scene, self.cfg.min_score, grasp_gate)
             .map_err(|e| SimError::invalid(e.to_string()))?;
         let target = Target::Class(self.target_class.clone());
         let plan = view

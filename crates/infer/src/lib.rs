@@ -34,10 +34,14 @@
 //!   trained on colour); a depth image is required when the input mode uses depth and must
 //!   have the colour image's size ([`files`], [`predict`]).
 //! - The network time includes reading the outputs back (where a lazy backend finishes).
+//! - The thresholds chosen for a network on validation piles travel with its weights as
+//!   `calibration.toml` ([`calibration`]): loading applies its relation threshold, and
+//!   [`Predictor::min_score_or`] gives its object-score gate to plan with.
 //! - [`Backend::Ort`] (cargo feature `ort`) runs the same network exported to ONNX in
 //!   ONNX Runtime; decoding and post-processing are shared.
 
 pub mod builtin;
+pub mod calibration;
 mod error;
 pub mod files;
 pub mod predict;
@@ -45,5 +49,6 @@ mod predictor;
 pub mod weights;
 
 pub use builtin::BuiltinModel;
+pub use calibration::Calibration;
 pub use error::InferError;
 pub use predictor::{Backend, Predictor, Timings};

@@ -46,9 +46,14 @@ pub struct PredictRequest {
     /// detection above them: 0.01 by default, as the reference).
     pub postprocess: PostprocessConfig,
     /// The pictures and the pick plan show objects and grasps scoring above this: what a
-    /// robot should act on ([`ConfidentView`]).
-    pub min_score: f32,
+    /// robot should act on ([`ConfidentView`]). `None`: the network's calibrated gate
+    /// ([`crate::Calibration`]), else [`DEFAULT_MIN_SCORE`].
+    pub min_score: Option<f32>,
 }
+
+/// The gate of pictures and plans for a network without a calibration: Darknet's
+/// detection threshold (`-thresh 0.25`).
+pub const DEFAULT_MIN_SCORE: f32 = 0.25;
 
 /// The outcome for one image.
 #[derive(Debug, Clone)]
@@ -60,10 +65,12 @@ pub struct ImageResult {
     /// The predictions record.
     pub record: PredictionRecord,
     /// The pick plan, with a target (made from the objects above
-    /// [`PredictRequest::min_score`], numbered as in `record`).
+    /// [`ImageResult::min_score`], numbered as in `record`).
     pub plan: Option<PickPlan>,
-    /// How many objects score above [`PredictRequest::min_score`]: those drawn and planned.
+    /// How many objects score above [`ImageResult::min_score`]: those drawn and planned.
     pub shown_objects: usize,
+    /// The gate the pictures and the plan used (the request's, or the calibrated one).
+    pub min_score: f32,
     /// Where the time went.
     pub timings: Timings,
     /// Things worth telling the user (alpha dropped, depth ignored).
@@ -179,10 +186,11 @@ pub fn predict_images(
     req: &PredictRequest,
     mut on_image: impl FnMut(&ImageResult),
 ) -> Result<PredictSummary, InferError> {
-    if !(0.0..=1.0).contains(&req.min_score) {
+    if let Some(m) = req.min_score
+        && !(0.0..=1.0).contains(&m)
+    {
         return Err(InferError::Invalid(format!(
-            "--min-score must be in [0, 1], got {}",
-            req.min_score
+            "--min-score must be in [0, 1], got {m}"
         )));
     }
     req.postprocess.validate()?;
@@ -192,6 +200,7 @@ pub fn predict_images(
     let device: Device = mtgrasp_model::device_from_name(&req.device)?;
     let (predictor, weights) = Predictor::load(&req.weights, device, req.postprocess.clone())?;
     let predictor = predictor.with_backend(req.backend)?;
+    let min_score = predictor.min_score_or(req.min_score, DEFAULT_MIN_SCORE);
     if let Some(t) = &req.target {
         t.check_known(&predictor.config().classes)?;
     }
@@ -204,7 +213,7 @@ pub fn predict_images(
     let mut results = Vec::with_capacity(images.len());
     let mut failed = Vec::new();
     for path in &images {
-        match predict_one(req, &predictor, path) {
+        match predict_one(req, &predictor, path, min_score) {
             Ok(result) => {
                 on_image(&result);
                 results.push(result);
@@ -230,6 +239,7 @@ fn predict_one(
     req: &PredictRequest,
     predictor: &Predictor,
     path: &Path,
+    min_score: f32,
 ) -> Result<ImageResult, InferError> {
     let id = image_id(path);
     let (mut rgb, note) = load_colour(path)?;
@@ -242,7 +252,7 @@ fn predict_one(
     // relations), so that `mtgrasp plan --pred` on the file gives this same plan.
     let record = scene.to_record(&id);
     let scene = Scene::from_record(&record)?;
-    let view = ConfidentView::new(&scene, req.min_score)?;
+    let view = ConfidentView::new(&scene, min_score)?;
     let plan = match &req.target {
         Some(t) => Some(view.plan(&id, t, None)?),
         None => None,
@@ -256,6 +266,7 @@ fn predict_one(
     }
     Ok(ImageResult {
         shown_objects: view.scene.objects.len(),
+        min_score,
         path: path.to_path_buf(),
         record,
         id,

@@ -2,6 +2,7 @@
 //! pass, decoding and post-processing, with the time of each part.
 
 use crate::InferError;
+use crate::calibration::Calibration;
 use crate::weights::resolve_weights;
 use burn::module::Module;
 #[cfg(feature = "ort")]
@@ -11,8 +12,8 @@ use mtgrasp_data::image_io::RgbImage;
 #[cfg(feature = "ort")]
 use mtgrasp_model::Tensor;
 use mtgrasp_model::{
-    Device, HeadOutputs, InputTransform, ModelConfig, MultiTaskNet, decode, prepare_chw,
-    stack_inputs,
+    Detections, Device, HeadOutputs, InputTransform, ModelConfig, MultiTaskNet, decode,
+    prepare_chw, stack_inputs,
 };
 use mtgrasp_scene::{PostprocessConfig, Scene, postprocess};
 use std::path::{Path, PathBuf};
@@ -71,6 +72,8 @@ pub struct Predictor {
     ort: Option<mtgrasp_onnx::runtime::OrtNetwork>,
     /// Post-processing applied to the decoded detections.
     pub postprocess: PostprocessConfig,
+    /// The thresholds chosen for this network (`calibration.toml` beside its weights).
+    calibration: Option<Calibration>,
 }
 
 impl Predictor {
@@ -85,6 +88,7 @@ impl Predictor {
             #[cfg(feature = "ort")]
             ort: None,
             postprocess,
+            calibration: None,
         }
     }
 
@@ -155,13 +159,19 @@ impl Predictor {
     }
 
     /// Loads the weights `path` names (see [`resolve_weights`]) onto `device`; also
-    /// returns the weights file used.
+    /// returns the weights file used. A [`Calibration`] beside the weights file
+    /// (`calibration.toml`) sets `postprocess.relation_score_threshold` and is kept
+    /// ([`Predictor::calibration`]); a calibration file that cannot be used is an error.
     pub fn load(
         path: &Path,
         device: Device,
-        postprocess: PostprocessConfig,
+        mut postprocess: PostprocessConfig,
     ) -> Result<(Self, PathBuf), InferError> {
         let file = resolve_weights(path)?;
+        let calibration = Calibration::for_weights(&file)?;
+        if let Some(c) = &calibration {
+            postprocess.relation_score_threshold = c.relation_score_threshold;
+        }
         let net = MultiTaskNet::load(&file, &device)?;
         Ok((
             Self {
@@ -170,9 +180,23 @@ impl Predictor {
                 #[cfg(feature = "ort")]
                 ort: None,
                 postprocess,
+                calibration,
             },
             file,
         ))
+    }
+
+    /// The thresholds chosen for this network, when its weights came with a
+    /// `calibration.toml`.
+    pub fn calibration(&self) -> Option<&Calibration> {
+        self.calibration.as_ref()
+    }
+
+    /// The object-score gate to plan with: `flag` when the user gave one, else the
+    /// calibration's `min_score`, else `default`.
+    pub fn min_score_or(&self, flag: Option<f32>, default: f32) -> f32 {
+        flag.or(self.calibration.as_ref().map(|c| c.min_score))
+            .unwrap_or(default)
     }
 
     /// The network's configuration.
@@ -189,6 +213,25 @@ impl Predictor {
         inputs: &[Vec<f32>],
         transforms: &[InputTransform],
     ) -> Result<(Vec<Scene>, Duration, Duration), InferError> {
+        let t0 = Instant::now();
+        let dets = self.detect_prepared(inputs, transforms)?;
+        let t1 = Instant::now();
+        let classes = &self.net.config().classes;
+        let scenes = dets
+            .iter()
+            .map(|d| postprocess(&d.objects, &d.grasps, classes, &self.postprocess))
+            .collect::<Result<Vec<Scene>, _>>()?;
+        Ok((scenes, t1 - t0, t1.elapsed()))
+    }
+
+    /// The decoded detections of prepared inputs in each image's own pixels, before
+    /// post-processing (what [`Predictor::run_prepared`] post-processes); detections
+    /// scoring below the lower of the two post-processing score thresholds are left out.
+    pub fn detect_prepared(
+        &self,
+        inputs: &[Vec<f32>],
+        transforms: &[InputTransform],
+    ) -> Result<Vec<Detections>, InferError> {
         if inputs.len() != transforms.len() {
             return Err(InferError::Invalid(format!(
                 "{} inputs but {} transforms",
@@ -197,25 +240,35 @@ impl Predictor {
             )));
         }
         let cfg = self.net.config();
-        let t0 = Instant::now();
-        let out = self.forward(inputs)?;
         // Decoding reads the outputs back, which is where a lazy backend finishes its
         // work; count the read-back as network time.
+        let out = self.forward(inputs)?;
         let min_score = self
             .postprocess
             .object_score_threshold
             .min(self.postprocess.grasp_score_threshold);
         let dets = decode(&out, cfg, min_score)?;
-        let t1 = Instant::now();
-        let scenes = dets
+        Ok(dets
             .iter()
             .zip(transforms)
-            .map(|(d, t)| {
-                let d = d.to_image(t);
-                postprocess(&d.objects, &d.grasps, &cfg.classes, &self.postprocess)
-            })
-            .collect::<Result<Vec<Scene>, _>>()?;
-        Ok((scenes, t1 - t0, t1.elapsed()))
+            .map(|(d, t)| d.to_image(t))
+            .collect())
+    }
+
+    /// One image's decoded detections in its own pixels, before post-processing, with
+    /// the transform [`Predictor::predict`] uses (for sweeping post-processing settings
+    /// over one forward pass: `mtgrasp calibrate`).
+    pub fn detect(
+        &self,
+        rgb: &RgbImage,
+        depth: Option<&DepthImage>,
+    ) -> Result<Detections, InferError> {
+        let cfg = self.net.config();
+        let transform = InputTransform::for_frame(rgb, depth, cfg);
+        let input = prepare_chw(rgb, depth, &transform, cfg)?;
+        self.detect_prepared(&[input], &[transform])?
+            .pop()
+            .ok_or_else(|| InferError::Invalid("the network returned no output".into()))
     }
 
     /// Predicts one image of any size with the transform the configuration prescribes at

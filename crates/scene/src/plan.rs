@@ -193,24 +193,45 @@ pub struct ConfidentView<'a> {
     pub scene: Scene,
     /// For each object of [`ConfidentView::scene`], its index in [`ConfidentView::full`].
     pub original: Vec<usize>,
-    /// The threshold (objects and grasps score above it).
+    /// The objects' threshold (and the grasps', unless [`ConfidentView::with_gates`] set
+    /// another).
     pub min_score: f32,
+    /// The grasps' threshold (paired grasps and the scene's grasp list).
+    pub grasp_min_score: f32,
 }
 
 impl<'a> ConfidentView<'a> {
     /// The view of `full` at `min_score`, which must be in `[0, 1]` (0 keeps everything).
     pub fn new(full: &'a Scene, min_score: f32) -> Result<Self, SceneError> {
-        if !(0.0..=1.0).contains(&min_score) {
-            return Err(SceneError::InvalidConfig(format!(
-                "--min-score must be in [0, 1], got {min_score}"
-            )));
+        Self::with_gates(full, min_score, min_score)
+    }
+
+    /// The view of `full` with objects above `min_score` and grasps above
+    /// `grasp_min_score` (both in `[0, 1]`): a network calibrated to plan with its best
+    /// paired grasp even when that grasp scores lower than the objects' gate
+    /// (`calibration.toml`'s `grasp_min_score`).
+    pub fn with_gates(
+        full: &'a Scene,
+        min_score: f32,
+        grasp_min_score: f32,
+    ) -> Result<Self, SceneError> {
+        for (flag, v) in [
+            ("--min-score", min_score),
+            ("--grasp-min-score", grasp_min_score),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(SceneError::InvalidConfig(format!(
+                    "{flag} must be in [0, 1], got {v}"
+                )));
+            }
         }
-        let (scene, original) = full.confident(min_score, min_score);
+        let (scene, original) = full.confident(min_score, grasp_min_score);
         Ok(Self {
             full,
             scene,
             original,
             min_score,
+            grasp_min_score,
         })
     }
 

@@ -54,8 +54,10 @@ pub struct PredictArgs {
     /// The pictures and the pick plan show objects and grasps scoring above this, what a
     /// robot should act on (Darknet's default detection threshold); the predictions file
     /// keeps everything above --object-threshold / --grasp-threshold for `mtgrasp eval`.
-    #[arg(value_parser = crate::cmd::number_f32, long, default_value_t = crate::cmd::DEFAULT_MIN_SCORE)]
-    pub min_score: f32,
+    /// Default: the network's calibrated gate (`calibration.toml` beside its weights),
+    /// else 0.25.
+    #[arg(value_parser = crate::cmd::number_f32, long)]
+    pub min_score: Option<f32>,
 }
 
 fn ms(d: std::time::Duration) -> f64 {
@@ -166,8 +168,10 @@ pub fn run(a: PredictArgs) -> anyhow::Result<ExitCode> {
             "no --depth is given"
         }),
     )?;
-    if !(0.0..=1.0).contains(&a.min_score) {
-        anyhow::bail!("--min-score must be in [0, 1], got {}", a.min_score);
+    if let Some(m) = a.min_score
+        && !(0.0..=1.0).contains(&m)
+    {
+        anyhow::bail!("--min-score must be in [0, 1], got {m}");
     }
     postprocess.validate()?;
     let claim = check_outputs(&a, &weights)?;
@@ -192,7 +196,7 @@ pub fn run(a: PredictArgs) -> anyhow::Result<ExitCode> {
             r.id,
             r.record.objects.len(),
             r.shown_objects,
-            a.min_score,
+            r.min_score,
             r.record.grasps.len(),
             ms(t.preprocess),
             ms(t.network),

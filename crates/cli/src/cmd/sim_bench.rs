@@ -15,7 +15,7 @@ use mtgrasp_data::DepthImage;
 use mtgrasp_data::atomic::write_atomic_bytes;
 use mtgrasp_data::image_io::RgbImage;
 use mtgrasp_data::outputs::{OutputPlan, RunFolder, RunFolderRule, check_run_folder};
-use mtgrasp_infer::Predictor;
+use mtgrasp_infer::{Calibration, Predictor};
 use mtgrasp_scene::{PostprocessConfig, Scene};
 use mtgrasp_sim::class_indices;
 use std::collections::BTreeMap;
@@ -75,9 +75,15 @@ pub struct SimBenchArgs {
     /// Gripper: largest opening, metres (the paper's Baxter: 0.075).
     #[arg(value_parser = crate::cmd::number_f32, long, default_value_t = 0.075)]
     pub max_opening: f32,
-    /// Act on objects and grasps scoring above this.
-    #[arg(value_parser = crate::cmd::number_f32, long, default_value_t = super::DEFAULT_MIN_SCORE)]
-    pub min_score: f32,
+    /// Act on objects and grasps scoring above this. Default: the network's calibrated
+    /// gate (`calibration.toml` beside its weights, `mtgrasp calibrate`), else 0.25.
+    #[arg(value_parser = crate::cmd::number_f32, long)]
+    pub min_score: Option<f32>,
+    /// Act on grasps (an object's paired grasp among them) scoring above this. Default:
+    /// --min-score when that is given, else the network's calibrated grasp gate, else the
+    /// objects' gate.
+    #[arg(value_parser = crate::cmd::number_f32, long)]
+    pub grasp_min_score: Option<f32>,
     /// Draw objects from these classes, comma-separated VMRD names. Default: the demo's
     /// eight (box, banana, apple, cup, screwdriver, tape, bottle, umbrella) plus the flat
     /// covers notebook and towel.
@@ -183,6 +189,8 @@ struct SimBench<'a> {
     /// The network's weights (--weights or the built-in pile model), when a variant needs
     /// one.
     weights: Option<PathBuf>,
+    /// The thresholds that came with the weights (`calibration.toml`).
+    calibration: Option<Calibration>,
 }
 
 /// The output folder checked and the run's settings known.
@@ -238,7 +246,8 @@ fn bench_config(a: &SimBenchArgs) -> anyhow::Result<BenchConfig> {
     cfg.trials = a.trials;
     cfg.seed = a.seed;
     cfg.max_moves = a.max_moves;
-    cfg.min_score = a.min_score;
+    cfg.min_score = a.min_score.unwrap_or(super::DEFAULT_MIN_SCORE);
+    cfg.grasp_min_score = a.grasp_min_score;
     // The one gripper of labels and robot.
     cfg.pile.grasps.gripper.max_opening = a.max_opening;
     if let Some(list) = &a.classes {
@@ -297,7 +306,7 @@ impl<'a> SimBench<'a> {
     /// against them) and, when a variant needs one, the network (--weights, or the
     /// built-in pile model, said on stderr).
     fn resolve(a: &'a SimBenchArgs) -> anyhow::Result<Self> {
-        let cfg = bench_config(a)?;
+        let mut cfg = bench_config(a)?;
         let variants = perception_variants(a)?;
         let needs_model = variants.iter().any(|v| v != "oracle");
         let specs = trial_specs(&cfg);
@@ -320,12 +329,28 @@ impl<'a> SimBench<'a> {
         } else {
             None
         };
+        // Its calibrated gate, unless --min-score is given.
+        let calibration = match &weights {
+            Some(w) => {
+                let file = mtgrasp_infer::weights::resolve_weights(w)
+                    .with_context(|| format!("--weights {}", w.display()))?;
+                Calibration::for_weights(&file)?
+            }
+            None => None,
+        };
+        if let (None, Some(c)) = (a.min_score, &calibration) {
+            cfg.min_score = c.min_score;
+            if a.grasp_min_score.is_none() {
+                cfg.grasp_min_score = c.grasp_min_score;
+            }
+        }
         Ok(Self {
             a,
             cfg,
             variants,
             specs,
             weights,
+            calibration,
         })
     }
 
@@ -392,6 +417,15 @@ impl<'a> SimBench<'a> {
                 other.insert(
                     "device".to_string(),
                     self.a.device.trim().to_ascii_lowercase(),
+                );
+                other.insert(
+                    "calibration".to_string(),
+                    self.calibration.as_ref().map_or("none".to_string(), |c| {
+                        format!(
+                            "relation_score_threshold {}, min_score {}, grasp_min_score {:?}",
+                            c.relation_score_threshold, c.min_score, c.grasp_min_score
+                        )
+                    }),
                 );
                 Some(file)
             }
