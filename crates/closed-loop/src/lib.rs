@@ -53,6 +53,7 @@
 //! below the seen surface, and the labels' `max_grasp_depth` is the same, so that a
 //! label's fingertips are where the robot's go).
 
+pub mod export;
 mod journal;
 pub mod robot;
 mod table;
@@ -436,13 +437,15 @@ pub fn fits_gripper(
 /// default one per CPU; each trial single-threaded, so the records do not depend on the
 /// thread count), handing each record to `finished` the moment its trial ends (from the
 /// worker that ran it: the caller journals it; an error stops the run); `record(spec)`
-/// names the folder a trial is recorded in. Records come back in `specs` order.
+/// names the folder a trial is recorded in; with `frames`, every step's frame and labels
+/// go into that VMRD-layout data set ([`export`]). Records come back in `specs` order.
 pub fn run_trials(
     cfg: &BenchConfig,
     specs: &[TrialSpec],
     perception: &dyn Perception,
     threads: Option<usize>,
     record: &(dyn Fn(&TrialSpec) -> Option<std::path::PathBuf> + Sync),
+    frames: Option<&std::path::Path>,
     finished: &(dyn Fn(&TrialRecord) -> Result<(), SimError> + Sync),
 ) -> Result<Vec<TrialRecord>, SimError> {
     use rayon::prelude::*;
@@ -464,7 +467,7 @@ pub fn run_trials(
             .par_iter()
             .map(|s| {
                 let dir = record(s);
-                let r = run_trial(cfg, s, perception, dir.as_deref())?;
+                let r = run_trial(cfg, s, perception, dir.as_deref(), frames)?;
                 finished(&r)?;
                 Ok(r)
             })
@@ -494,12 +497,12 @@ mod tests {
                 objects: n,
                 index: 0,
             };
-            let a = run_trial(&cfg, &spec, &oracle, None).unwrap();
+            let a = run_trial(&cfg, &spec, &oracle, None, None).unwrap();
             // The oracle does not reach every target yet (see the README's table); the
             // loop runs, moves and records.
             assert!(a.moves >= 1 && !a.steps.is_empty(), "{a:#?}");
             assert_eq!(a.success, a.failure.is_none());
-            let b = run_trial(&cfg, &spec, &oracle, None).unwrap();
+            let b = run_trial(&cfg, &spec, &oracle, None, None).unwrap();
             assert_eq!(a.steps, b.steps, "same seed, same trial");
             // Targets come from the target classes only (the flat covers are obstacles).
             assert!(

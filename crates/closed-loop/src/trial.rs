@@ -244,16 +244,19 @@ impl TrialWorld {
 }
 
 /// Runs one trial with `perception`. With `record`, every step's annotated picture and
-/// world state are written there. The loop's stages are those of `Trial` (this module):
-/// one move is `observe`, `plan`, `act` and `judge`.
+/// world state are written there; with `frames`, every step's frame and exact labels go
+/// into that VMRD-layout data set ([`crate::export`]). The loop's stages are those of
+/// `Trial` (this module): one move is `observe`, `plan`, `act` and `judge`.
 pub fn run_trial(
     cfg: &BenchConfig,
     spec: &TrialSpec,
     perception: &dyn Perception,
     record: Option<&Path>,
+    frames: Option<&Path>,
 ) -> Result<TrialRecord, SimError> {
     let t0 = Instant::now();
     let mut trial = Trial::start(cfg, spec, perception, record)?;
+    trial.frames = frames;
     let failure = loop {
         if let Next::End(failure) = trial.next_move()? {
             break failure;
@@ -270,6 +273,8 @@ struct Trial<'a> {
     spec: &'a TrialSpec,
     perception: &'a dyn Perception,
     record: Option<&'a Path>,
+    /// The data set every step's frame is exported to, if any.
+    frames: Option<&'a Path>,
     /// The pile drawn (its camera, light, table and sensor stay for the whole trial).
     state: PileState,
     camera: Camera,
@@ -364,6 +369,7 @@ impl<'a> Trial<'a> {
             spec,
             perception,
             record,
+            frames: None,
             state,
             camera,
             world,
@@ -418,7 +424,7 @@ impl<'a> Trial<'a> {
             &placed,
             &frame,
             &self.camera,
-            self.perception,
+            self.perception.needs_truth_grasps() || self.frames.is_some(),
             pile,
             step,
         );
@@ -474,6 +480,21 @@ impl<'a> Trial<'a> {
         };
         if let Some(t) = plan.target_object {
             self.last_seen = Some(view.scene.objects[t].bbox);
+        }
+        if let Some(root) = self.frames {
+            let id = crate::export::frame_id(&self.spec.id, self.perception.name(), self.step_no);
+            crate::export::write_step_frame(
+                root,
+                &crate::export::StepFrame {
+                    id,
+                    frame: &seen.frame,
+                    truth: &seen.truth,
+                    models: &seen.models,
+                    present: &seen.present,
+                    camera: &self.camera,
+                    jaw_size: self.cfg.gripper().jaw_size,
+                },
+            )?;
         }
         if let Some(dir) = self.record {
             let (frame, present) = (&seen.frame, &seen.present);
@@ -635,13 +656,14 @@ fn truth_of(
     placed: &PlacedPile,
     frame: &Frame,
     camera: &Camera,
-    perception: &dyn Perception,
+    with_grasps: bool,
     pile_index: u64,
     step: u32,
 ) -> Truth {
     let vis = visibility(frame, &cfg.pile.labels);
     let rels = relations(placed, &cfg.pile.labels);
-    let grasps = if perception.needs_truth_grasps() {
+    // Their own random stream: sampling them (for an export) changes nothing else.
+    let grasps = if with_grasps {
         let annotated: Vec<bool> = vis.iter().map(|v| v.annotated).collect();
         let mut rng = pile_rng(cfg.seed, pile_index, 1000 + step, 3);
         sample_grasps(

@@ -6,6 +6,7 @@
 use anyhow::{Context, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
+use mtgrasp_closed_loop::export::{frame_id, write_export_image_set};
 use mtgrasp_closed_loop::{
     BenchConfig, Journal, Observation, Oracle, Perception, RUN_FILE, RunSettings, StoredTrial,
     TRIALS_FILE, Task, TrialRecord, TrialSpec, VariantSummary, read_run_file, run_trials,
@@ -33,8 +34,9 @@ pub struct SimBenchArgs {
     /// model `models/vmrd-sim` (said on stderr).
     #[arg(long)]
     pub weights: Option<PathBuf>,
-    /// Perception variants, comma-separated: model, oracle, no-reasoning. Default:
-    /// all three with --weights, else oracle.
+    /// Perception variants, comma-separated: model, oracle, no-reasoning. Default: all
+    /// three (the model being --weights or the built-in pile model, as in predict, serve
+    /// and demo).
     #[arg(long, value_delimiter = ',')]
     pub perception: Vec<String>,
     /// Tasks, comma-separated: cs (cluttered, 3-5 objects), ss (stacking, 2-4), is
@@ -69,6 +71,11 @@ pub struct SimBenchArgs {
     /// repeatable or comma-separated.
     #[arg(long, value_delimiter = ',')]
     pub record: Vec<String>,
+    /// Write every step's frame with its exact labels into DIR as a VMRD-layout data set
+    /// (image set `trainval`; ids `TRIAL-VARIANT-STEP`): the piles after one, two, three
+    /// removals, to mix into training. DIR must be new or empty; not with --resume.
+    #[arg(long, value_name = "DIR", conflicts_with = "resume")]
+    pub export_frames: Option<PathBuf>,
     /// Moves (grasp attempts) per trial before it fails (1 to 100).
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=100))]
     pub max_moves: u32,
@@ -224,6 +231,20 @@ pub fn run(a: SimBenchArgs) -> anyhow::Result<ExitCode> {
         all.push((v.clone(), records));
     }
     bench.write_trials(started, lines)?;
+    if let Some(dir) = &a.export_frames {
+        let ids: Vec<String> = all
+            .iter()
+            .flat_map(|(v, records)| {
+                records.iter().flat_map(move |r| {
+                    (0..r.steps.len() as u32).map(move |k| frame_id(&r.id, v, k))
+                })
+            })
+            .collect();
+        let set = write_export_image_set(dir, &ids)?;
+        if !a.quiet && !a.json {
+            eprintln!("exported {} frames: {}", ids.len(), set.display());
+        }
+    }
     let (table, json) = bench.write_table(&all)?;
     if a.json {
         println!("{json}");
@@ -232,6 +253,23 @@ pub fn run(a: SimBenchArgs) -> anyhow::Result<ExitCode> {
         println!("records: {}", a.out.join("trials.jsonl").display());
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Refuses a folder that exists and holds anything (or is a file): an export never
+/// writes into an existing data set.
+fn check_new_folder(dir: &Path, flag: &str) -> anyhow::Result<()> {
+    mtgrasp_data::atomic::check_output_folder(dir, flag)?;
+    if dir.is_dir() {
+        let mut entries =
+            std::fs::read_dir(dir).with_context(|| format!("{flag} {}", dir.display()))?;
+        if entries.next().is_some() {
+            bail!(
+                "{flag} {}: the folder holds files; an export goes into a new or empty folder",
+                dir.display()
+            );
+        }
+    }
+    Ok(())
 }
 
 /// The bench the arguments describe (tasks, counts, gripper, classes), validated.
@@ -275,15 +313,11 @@ fn bench_config(a: &SimBenchArgs) -> anyhow::Result<BenchConfig> {
     Ok(cfg)
 }
 
-/// The perception variants of --perception (default: all three with --weights, else the
-/// oracle), each once, in the order first given.
+/// The perception variants of --perception (default: all three, the network being
+/// --weights or the built-in pile model), each once, in the order first given.
 fn perception_variants(a: &SimBenchArgs) -> anyhow::Result<Vec<String>> {
     let mut variants: Vec<String> = if a.perception.is_empty() {
-        if a.weights.is_some() {
-            vec!["model".into(), "oracle".into(), "no-reasoning".into()]
-        } else {
-            vec!["oracle".into()]
-        }
+        vec!["model".into(), "oracle".into(), "no-reasoning".into()]
     } else {
         a.perception
             .iter()
@@ -376,6 +410,9 @@ impl<'a> SimBench<'a> {
         let names = [RUN_FILE, TRIALS_FILE, "table.md", "summary.json"];
         outputs.folder("--out", &a.out, names.map(|n| (n.to_string(), None)));
         outputs.check()?;
+        if let Some(dir) = &a.export_frames {
+            check_new_folder(dir, "--export-frames")?;
+        }
         let (network, other) = self.network_identity()?;
         let settings = RunSettings::new(
             self.cfg.clone(),
@@ -551,7 +588,15 @@ impl<'a> SimBench<'a> {
             bar.inc(1);
             Ok(())
         };
-        let new = run_trials(&self.cfg, &todo, perception, a.threads, &record, &finished)?;
+        let new = run_trials(
+            &self.cfg,
+            &todo,
+            perception,
+            a.threads,
+            &record,
+            a.export_frames.as_deref(),
+            &finished,
+        )?;
         bar.finish_and_clear();
         if !a.quiet && !a.json {
             eprintln!(
