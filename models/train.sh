@@ -3,11 +3,13 @@
 # models/NAME/ (the card, models/NAME/README.md, is written by hand from the run's numbers).
 #
 #   models/train.sh cornell    [MTGRASP=path/to/mtgrasp] [DATA=path/to/cornell]
-#   models/train.sh vmrd-sim   [MTGRASP=...]   (two stages: train.toml, then finetune.toml)
+#   models/train.sh vmrd-sim   [MTGRASP=...]   (three stages: train.toml, finetune.toml, stage3.toml; then calibrate)
 #
 # Runs from the workspace root; writes runs/model-NAME (the training run, resumable: rerun
 # the same command after an interruption) and, for vmrd-sim, runs/synth-vmrd-sim (the
-# simulated piles), then stage 2's runs/model-vmrd-sim-bench and runs/synth-vmrd-bench.
+# simulated piles), then stage 2's runs/model-vmrd-sim-bench and runs/synth-vmrd-bench,
+# stage 3's runs/model-vmrd-sim-stage3, and the calibration piles
+# runs/synth-vmrd-calibration (models/vmrd-sim/calibration.toml).
 # The shipped weights are the run's *last* checkpoint (the final epoch),
 # not the best-scoring one, so that the held-out numbers in the card were not used to
 # choose the weights.
@@ -50,6 +52,15 @@ case "$name" in
     [ -d "$run/checkpoints/last" ] && resume=(--resume)
     "$bin" train --config models/vmrd-sim/finetune.toml --data "$data" --out "$run" \
       --init "$stage1" "${resume[@]}"
+    # Stage 3: six more epochs on the same piles from stage 2 (its curves still rose), the
+    # learning rate restarted at 4e-4; what models/ ships.
+    stage2="$run/checkpoints/last/model.safetensors"
+    run=runs/model-vmrd-sim-stage3
+    [ -f "$run.revision" ] || git rev-parse HEAD > "$run.revision" 2>/dev/null || true
+    resume=()
+    [ -d "$run/checkpoints/last" ] && resume=(--resume)
+    "$bin" train --config models/vmrd-sim/stage3.toml --data "$data" --out "$run" \
+      --init "$stage2" "${resume[@]}"
     ;;
   *) echo "unknown model $name (cornell or vmrd-sim)" >&2; exit 2 ;;
 esac
@@ -60,3 +71,12 @@ cp "$run/curves.png" "models/$name/curves.png"
 cp "$run/metrics.csv" "models/$name/metrics.csv"
 if [ -f "$run.revision" ]; then cp "$run.revision" "models/$name/revision.txt"; fi
 echo "models/$name/model.safetensors written from $run/checkpoints/last"
+if [ "$name" = vmrd-sim ]; then
+  # The decision thresholds, chosen on 300 validation piles no training or test set used
+  # (seed 2001), written beside the weights (mtgrasp calibrate).
+  val=runs/synth-vmrd-calibration
+  [ -f "$val/synth.json" ] || "$bin" synth vmrd --bench-piles --kind mixed --size 320x240 \
+    --scenes 300 --seed 2001 --test-fraction 1 --out "$val"
+  "$bin" calibrate --data "$val" --image-set test --weights "models/$name" \
+    --out "models/$name/calibration.toml" --force
+fi

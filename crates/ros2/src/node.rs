@@ -18,7 +18,7 @@
 
 use crate::msg::{CameraInfo, Image, PoseArray, PoseStamped, StringMsg};
 use crate::pairing::Pairer;
-use crate::params::Params;
+use crate::params::{Params, Topics};
 use crate::process::{self, Frame, Outputs};
 use crate::{NodeConfig, Ros2Error, log};
 use mtgrasp_api::answer::{check_target_class, ms};
@@ -238,26 +238,7 @@ fn join_and_serve(
     let mut target_sub: Subscription<StringMsg> = node
         .create_subscription(&target_topic, None)
         .map_err(dds("target subscription"))?;
-    let outlets = Outlets {
-        grasps: node
-            .create_publisher(
-                &topic(&node, &t.grasps, "geometry_msgs", "PoseArray", &result)?,
-                None,
-            )
-            .map_err(dds("grasps publisher"))?,
-        next_pick: node
-            .create_publisher(
-                &topic(&node, &t.next_pick, "geometry_msgs", "PoseStamped", &result)?,
-                None,
-            )
-            .map_err(dds("next_pick publisher"))?,
-        detections: node
-            .create_publisher(
-                &topic(&node, &t.detections, "std_msgs", "String", &result)?,
-                None,
-            )
-            .map_err(dds("detections publisher"))?,
-    };
+    let outlets = outlets(&mut node, t, &result)?;
     let _ = outlets_tx.send(outlets);
     let mut poll = Poll::new().map_err(|e| Ros2Error::Io(e.to_string()))?;
     let reg = |s: &mut dyn mio1::event::Source, n: usize| {
@@ -271,33 +252,7 @@ fn join_and_serve(
     }
     reg(&mut info_sub, 2)?;
     reg(&mut target_sub, 3)?;
-    log(&format!(
-        "node /{} in DDS domain {} ({}): {} + {} + {} -> {}, {}, {}",
-        cfg.node_name,
-        cfg.domain_id,
-        if cfg.interfaces.is_empty() {
-            "every interface".to_string()
-        } else {
-            format!(
-                "interfaces {}",
-                cfg.interfaces
-                    .iter()
-                    .map(|i| i.to_string())
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            )
-        },
-        t.color,
-        if t.depth.is_empty() {
-            "(no depth)"
-        } else {
-            &t.depth
-        },
-        t.camera_info,
-        t.grasps,
-        t.next_pick,
-        t.detections
-    ));
+    log(&startup_line(cfg, t));
     let mut pairer = Pairer::new(params.sync_slop_s, params.sync_queue);
     let mut info: Option<CameraInfo> = None;
     let mut events = Events::with_capacity(16);
@@ -348,6 +303,61 @@ fn join_and_serve(
     }
     log("stopping: leaving the DDS domain");
     Ok(())
+}
+
+/// The three result publishers (reliable QoS).
+fn outlets(node: &mut Node, t: &Topics, result: &QosProfile) -> Result<Outlets, Ros2Error> {
+    Ok(Outlets {
+        grasps: node
+            .create_publisher(
+                &topic(node, &t.grasps, "geometry_msgs", "PoseArray", result)?,
+                None,
+            )
+            .map_err(dds("grasps publisher"))?,
+        next_pick: node
+            .create_publisher(
+                &topic(node, &t.next_pick, "geometry_msgs", "PoseStamped", result)?,
+                None,
+            )
+            .map_err(dds("next_pick publisher"))?,
+        detections: node
+            .create_publisher(
+                &topic(node, &t.detections, "std_msgs", "String", result)?,
+                None,
+            )
+            .map_err(dds("detections publisher"))?,
+    })
+}
+
+/// The line the node logs when it has joined: domain, interfaces and topics.
+fn startup_line(cfg: &NodeConfig, t: &Topics) -> String {
+    format!(
+        "node /{} in DDS domain {} ({}): {} + {} + {} -> {}, {}, {}",
+        cfg.node_name,
+        cfg.domain_id,
+        if cfg.interfaces.is_empty() {
+            "every interface".to_string()
+        } else {
+            format!(
+                "interfaces {}",
+                cfg.interfaces
+                    .iter()
+                    .map(|i| i.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        },
+        t.color,
+        if t.depth.is_empty() {
+            "(no depth)"
+        } else {
+            &t.depth
+        },
+        t.camera_info,
+        t.grasps,
+        t.next_pick,
+        t.detections
+    )
 }
 
 /// The next message of a subscription; a message that does not deserialise is logged and

@@ -107,6 +107,120 @@ fn records_at(
         .collect()
 }
 
+/// One forward pass an image, behind a progress bar: each image's id and detections.
+fn detect_all(
+    predictor: &Predictor,
+    samples: &[&mtgrasp_data::Sample],
+) -> anyhow::Result<Vec<(String, Detections)>> {
+    let bar = ProgressBar::new(samples.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{prefix} [{bar:30}] {pos}/{len} images, {per_sec}, ETA {eta}",
+        )?
+        .progress_chars("=> "),
+    );
+    bar.set_prefix("network");
+    let mut detections = Vec::with_capacity(samples.len());
+    for s in samples {
+        let (rgb, _) = load_colour(&s.image_path)?;
+        let d = predictor
+            .detect(&rgb, None)
+            .with_context(|| format!("{}", s.image_path.display()))?;
+        detections.push((s.id.clone(), d));
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+
+    Ok(detections)
+}
+
+/// Post-processes at each relation threshold and scores relations at each gate; also
+/// returns the reference pair's scores.
+fn sweep(
+    dataset: &Dataset,
+    detections: &[(String, Detections)],
+    classes: &[String],
+    ids: &[String],
+) -> anyhow::Result<(Vec<Scored>, Scored)> {
+    let mut scored = Vec::new();
+    let mut reference = None;
+    let bar = ProgressBar::new(RELATION_THRESHOLDS.len() as u64);
+    bar.set_style(ProgressStyle::with_template(
+        "{prefix} [{bar:30}] {pos}/{len} relation thresholds, ETA {eta}",
+    )?);
+    bar.set_prefix("sweep");
+    for &relation in &RELATION_THRESHOLDS {
+        let records = records_at(detections, classes, relation)?;
+        for &gate in &GATES {
+            let options = VmrdOptions {
+                relation_min_score: gate,
+                grasp_ap: ApMethod::AllPoint,
+                ..VmrdOptions::default()
+            };
+            let r = evaluate_vmrd(dataset, &records, &options, Some(ids))?;
+            let s = Scored {
+                relation,
+                gate,
+                or: r.or,
+                op: r.op,
+                ia: r.ia,
+            };
+            if (relation, gate) == REFERENCE {
+                reference = Some(s);
+            }
+            scored.push(s);
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let reference = reference.context("the reference pair was not scored")?;
+    Ok((scored, reference))
+}
+
+/// The five best pairs, the reference and the chosen one.
+fn print_table(
+    a: &CalibrateArgs,
+    images: usize,
+    scored: &[Scored],
+    reference: &Scored,
+    best: &Scored,
+) {
+    println!(
+        "calibration on {} images of {}{}:",
+        images,
+        a.data.display(),
+        a.image_set
+            .as_ref()
+            .map(|s| format!(" (image set {s})"))
+            .unwrap_or_default()
+    );
+    println!(
+        "  {:<34}{:>8}{:>8}{:>8}",
+        "relation threshold / gate", "OR", "OP", "IA"
+    );
+    let mut top = scored.to_vec();
+    top.sort_by(|a, b| {
+        b.ia.total_cmp(&a.ia)
+            .then((b.or + b.op).total_cmp(&(a.or + a.op)))
+    });
+    let row = |label: String, s: &Scored| {
+        println!(
+            "  {label:<34}{:>7.1}%{:>7.1}%{:>7.1}%",
+            100.0 * s.or,
+            100.0 * s.op,
+            100.0 * s.ia
+        )
+    };
+    for s in top.iter().take(5) {
+        row(format!("{:.2} / {:.2}", s.relation, s.gate), s);
+    }
+    row("reference 0.50 / 0.50".into(), reference);
+    row(
+        format!("chosen {:.2} / {:.2}", best.relation, best.gate),
+        best,
+    );
+}
+
 /// Runs the subcommand.
 pub fn run(a: CalibrateArgs) -> anyhow::Result<ExitCode> {
     if !(1..=MAX_IMAGES).contains(&a.max_images) {
@@ -161,96 +275,11 @@ pub fn run(a: CalibrateArgs) -> anyhow::Result<ExitCode> {
     }
     let chosen_ids: Vec<String> = samples.iter().map(|s| s.id.clone()).collect();
 
-    // One forward pass an image.
-    let bar = ProgressBar::new(samples.len() as u64);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{prefix} [{bar:30}] {pos}/{len} images, {per_sec}, ETA {eta}",
-        )?
-        .progress_chars("=> "),
-    );
-    bar.set_prefix("network");
-    let mut detections = Vec::with_capacity(samples.len());
-    for s in &samples {
-        let (rgb, _) = load_colour(&s.image_path)?;
-        let d = predictor
-            .detect(&rgb, None)
-            .with_context(|| format!("{}", s.image_path.display()))?;
-        detections.push((s.id.clone(), d));
-        bar.inc(1);
-    }
-    bar.finish_and_clear();
-
-    // The sweep: post-process at each relation threshold, score at each gate.
-    let mut scored = Vec::new();
-    let mut reference = None;
-    let bar = ProgressBar::new(RELATION_THRESHOLDS.len() as u64);
-    bar.set_style(ProgressStyle::with_template(
-        "{prefix} [{bar:30}] {pos}/{len} relation thresholds, ETA {eta}",
-    )?);
-    bar.set_prefix("sweep");
-    for &relation in &RELATION_THRESHOLDS {
-        let records = records_at(&detections, &classes, relation)?;
-        for &gate in &GATES {
-            let options = VmrdOptions {
-                relation_min_score: gate,
-                grasp_ap: ApMethod::AllPoint,
-                ..VmrdOptions::default()
-            };
-            let r = evaluate_vmrd(&dataset, &records, &options, Some(&chosen_ids))?;
-            let s = Scored {
-                relation,
-                gate,
-                or: r.or,
-                op: r.op,
-                ia: r.ia,
-            };
-            if (relation, gate) == REFERENCE {
-                reference = Some(s);
-            }
-            scored.push(s);
-        }
-        bar.inc(1);
-    }
-    bar.finish_and_clear();
+    let detections = detect_all(&predictor, &samples)?;
+    let (scored, reference) = sweep(&dataset, &detections, &classes, &chosen_ids)?;
     let best = choose(&scored).context("nothing scored")?;
-    let reference = reference.context("the reference pair was not scored")?;
 
-    println!(
-        "calibration on {} images of {}{}:",
-        samples.len(),
-        a.data.display(),
-        a.image_set
-            .as_ref()
-            .map(|s| format!(" (image set {s})"))
-            .unwrap_or_default()
-    );
-    println!(
-        "  {:<34}{:>8}{:>8}{:>8}",
-        "relation threshold / gate", "OR", "OP", "IA"
-    );
-    let mut top = scored.clone();
-    top.sort_by(|a, b| {
-        b.ia.total_cmp(&a.ia)
-            .then((b.or + b.op).total_cmp(&(a.or + a.op)))
-    });
-    let row = |label: String, s: &Scored| {
-        println!(
-            "  {label:<34}{:>7.1}%{:>7.1}%{:>7.1}%",
-            100.0 * s.or,
-            100.0 * s.op,
-            100.0 * s.ia
-        )
-    };
-    for s in top.iter().take(5) {
-        row(format!("{:.2} / {:.2}", s.relation, s.gate), s);
-    }
-    row("reference 0.50 / 0.50".into(), &reference);
-    row(
-        format!("chosen {:.2} / {:.2}", best.relation, best.gate),
-        &best,
-    );
-
+    print_table(&a, samples.len(), &scored, &reference, &best);
     let calibration = Calibration {
         relation_score_threshold: best.relation,
         min_score: best.gate,
