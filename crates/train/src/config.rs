@@ -128,6 +128,12 @@ pub struct DataConfig {
     /// keeps the folds). Default 0.
     #[serde(default)]
     pub split_seed: u64,
+    /// More data sets of the same layout and classes whose images all go to training
+    /// (their `trainval` image set when they have one, else every image), never to
+    /// validation: e.g. the closed loop's frames after removals (`sim-bench
+    /// --export-frames`). Ids must not repeat across the sets. Default none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub extra_train: Vec<PathBuf>,
 }
 
 fn default_split() -> SplitKind {

@@ -130,7 +130,7 @@ pub fn load_split(cfg: &TrainConfig) -> Result<SplitData, TrainError> {
             (Split::from_image_sets(trainval, test)?, 1)
         }
     };
-    let train_ids = split.train_ids(test_fold)?;
+    let mut train_ids = split.train_ids(test_fold)?;
     let test_ids = split.test_ids(test_fold)?.to_vec();
     for id in train_ids.iter().chain(&test_ids) {
         if dataset.sample(id).is_none() {
@@ -140,6 +140,10 @@ pub fn load_split(cfg: &TrainConfig) -> Result<SplitData, TrainError> {
             ));
         }
     }
+    let mut dataset = dataset;
+    for extra in &d.extra_train {
+        add_training_set(&mut dataset, &mut train_ids, extra)?;
+    }
     Ok(SplitData {
         dataset,
         split,
@@ -147,6 +151,64 @@ pub fn load_split(cfg: &TrainConfig) -> Result<SplitData, TrainError> {
         train_ids,
         test_ids,
     })
+}
+
+/// Adds the images of the data set at `path` (its `trainval` image set when it has one,
+/// else all) to `dataset` and to the training ids; the layout and classes must be the
+/// main set's and no id may repeat.
+fn add_training_set(
+    dataset: &mut Dataset,
+    train_ids: &mut Vec<String>,
+    path: &std::path::Path,
+) -> Result<(), TrainError> {
+    let extra = Dataset::load_as(path, dataset.format)?;
+    if extra.classes != dataset.classes {
+        return Err(TrainError::file(
+            path,
+            format!(
+                "data.extra_train: its {} classes differ from the main data set's {}",
+                extra.classes.len(),
+                dataset.classes.len()
+            ),
+        ));
+    }
+    let wanted: Option<std::collections::HashSet<String>> =
+        match mtgrasp_data::vmrd::image_set_names(path)
+            .iter()
+            .any(|n| n == "trainval")
+        {
+            true => Some(
+                mtgrasp_data::vmrd::read_image_set(path, "trainval")?
+                    .into_iter()
+                    .collect(),
+            ),
+            false => None,
+        };
+    let known: std::collections::HashSet<String> =
+        dataset.samples.iter().map(|s| s.id.clone()).collect();
+    let mut added = 0usize;
+    for s in extra.samples {
+        if wanted.as_ref().is_some_and(|w| !w.contains(&s.id)) {
+            continue;
+        }
+        if known.contains(&s.id) {
+            return Err(TrainError::file(
+                path,
+                format!(
+                    "data.extra_train: image {:?} is also in {}",
+                    s.id,
+                    dataset.root.display()
+                ),
+            ));
+        }
+        train_ids.push(s.id.clone());
+        dataset.samples.push(s);
+        added += 1;
+    }
+    if added == 0 {
+        return Err(TrainError::file(path, "data.extra_train: no image to add"));
+    }
+    Ok(())
 }
 
 /// Checks that the data set's classes are the network's (multi-task networks).

@@ -426,3 +426,39 @@ fn gemm_convolutions_train_the_same_network() {
         "the switch is the training thread's"
     );
 }
+
+/// `data.extra_train`: another data set's images join training (its `trainval` set when it
+/// has one), never validation; clashing ids and other classes are refused.
+#[test]
+fn extra_training_sets_join_training_only() {
+    use mtgrasp_data::vmrd::{ImageSet, write_dataset};
+    let root = tempfile::tempdir().unwrap();
+    let main = root.path().join("main");
+    mtgrasp_train::synthetic::write_tiny_vmrd(&main, 8, 64, 2).unwrap();
+    // The extra set: 4 piles with ids of their own, all listed in its trainval but one.
+    let raw = root.path().join("raw");
+    mtgrasp_train::synthetic::write_tiny_vmrd(&raw, 4, 64, 3).unwrap();
+    let mut ds = mtgrasp_data::Dataset::load(&raw).unwrap();
+    for s in &mut ds.samples {
+        s.id = format!("loop-{}", s.id);
+    }
+    let extra = root.path().join("extra");
+    let listed: Vec<String> = ds.samples[..3].iter().map(|s| s.id.clone()).collect();
+    write_dataset(&extra, &ds, &[ImageSet::new("trainval", listed.clone())]).unwrap();
+    let mut c = config(&main, &root.path().join("run"), 1);
+    c.data.split = SplitKind::ImageSets;
+    c.data.extra_train = vec![extra.clone()];
+    let split = mtgrasp_train::trainer::load_split(&c).unwrap();
+    assert_eq!(split.train_ids.len(), 6 + 3, "{:?}", split.train_ids);
+    assert!(listed.iter().all(|id| split.train_ids.contains(id)));
+    assert!(!split.train_ids.contains(&"loop-00004".to_string()));
+    assert_eq!(split.test_ids, ["00007", "00008"]);
+    assert!(split.dataset.sample("loop-00001").is_some());
+    // The same ids twice: refused, naming both sets.
+    c.data.extra_train = vec![raw.clone()];
+    let e = mtgrasp_train::trainer::load_split(&c)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("also in") && e.contains("00001"), "{e}");
+}

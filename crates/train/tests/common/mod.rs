@@ -22,6 +22,7 @@ pub fn config(data: &Path, out: &Path, epochs: u32) -> TrainConfig {
             fold: 0,
             train_fraction: 0.9,
             split_seed: 0,
+            extra_train: Vec::new(),
         },
         model: ModelConfig::tiny_cornell(64, InputMode::Rgb),
         optim: OptimConfig::Sgd {
