@@ -295,6 +295,7 @@ mod tests {
             epsilon: 1e-8,
             weight_decay: 0.0,
             clip_norm: None,
+            fused: true,
         };
         let mut optim = build_optimizer(&adam);
         let x = Tensor::<4>::random([2, 3, 64, 64], Distribution::Uniform(0.0, 1.0), &device);

@@ -191,7 +191,18 @@ pub enum OptimConfig {
         /// Clip the gradient to this L2 norm per parameter; `None` (default) does not clip.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         clip_norm: Option<f64>,
+        /// Update each parameter in one pass over memory (`mtgrasp_train::fused_adam`, burn's
+        /// numbers to the bit) instead of burn's Adam (`false`). Default true.
+        #[serde(default = "default_fused", skip_serializing_if = "is_true")]
+        fused: bool,
     },
+}
+
+fn default_fused() -> bool {
+    true
+}
+fn is_true(b: &bool) -> bool {
+    *b
 }
 
 fn default_lr() -> f64 {

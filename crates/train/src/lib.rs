@@ -69,6 +69,7 @@ pub mod config;
 pub mod curves;
 pub mod cv;
 mod error;
+pub mod fused_adam;
 pub mod history;
 pub mod optim;
 pub mod param_ids;

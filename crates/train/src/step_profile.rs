@@ -18,7 +18,7 @@
 //! operations one by one.
 
 use crate::TrainError;
-use crate::step_timing::{bench_values, fresh_training, surrogate_loss};
+use crate::step_timing::{StepAdam, bench_values, fresh_training, surrogate_loss};
 use burn::optim::GradientsParams;
 use burn::tensor::TensorData;
 use mtgrasp_model::layer_walk::{LayerHook, walk};
@@ -175,11 +175,12 @@ pub fn profile_train_step(
     size: usize,
     warmup: usize,
     runs: usize,
+    adam: StepAdam,
 ) -> Result<StepProfile, TrainError> {
     if runs == 0 {
         return Err(TrainError::Run("profile at least one step".into()));
     }
-    let (device, mut net, mut optim) = fresh_training(device, cfg)?;
+    let (device, mut net, mut optim) = fresh_training(device, cfg, adam)?;
     let c = cfg.input.mode.channels();
     let values = bench_values(batch * c * size * size);
     let input = || {
@@ -269,7 +270,7 @@ mod tests {
     #[test]
     fn a_tiny_networks_step_profile_names_every_layer_kind_and_counts_its_calls() {
         let cfg = ModelConfig::tiny_vmrd(64, &["box", "cup"]);
-        let p = profile_train_step(&Device::flex(), &cfg, 1, 64, 0, 2).unwrap();
+        let p = profile_train_step(&Device::flex(), &cfg, 1, 64, 0, 2, StepAdam::Fused).unwrap();
         // tiny_vmrd: a stem + 5 stages (down + 1 residual block of 2 convs) = 16 conv-bn-leaky
         // blocks in the backbone, then the neck and heads
         let bn = p.layers["batch norm"];
@@ -298,6 +299,6 @@ mod tests {
     #[test]
     fn no_runs_is_an_error() {
         let cfg = ModelConfig::tiny_vmrd(64, &["box"]);
-        assert!(profile_train_step(&Device::flex(), &cfg, 1, 64, 0, 0).is_err());
+        assert!(profile_train_step(&Device::flex(), &cfg, 1, 64, 0, 0, StepAdam::Burn).is_err());
     }
 }

@@ -30,21 +30,49 @@ pub fn surrogate_loss(out: &HeadOutputs) -> Result<Tensor<1>, TrainError> {
         .ok_or_else(|| TrainError::Run("the network has no outputs".into()))
 }
 
+/// The Adam of a timed training step: burn's, or the fused one
+/// ([`crate::fused_adam::FusedAdam`], the same numbers to the bit), both at burn's
+/// defaults (betas 0.9 / 0.999, epsilon 1e-5, no weight decay).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepAdam {
+    /// `burn::optim::Adam`.
+    Burn,
+    /// One pass over memory a parameter.
+    Fused,
+}
+
+impl StepAdam {
+    /// A fresh optimiser.
+    pub fn optimizer(self) -> ModuleOptimizer {
+        match self {
+            Self::Burn => AdamConfig::new().init(),
+            Self::Fused => crate::fused_adam::FusedAdam {
+                beta_1: 0.9,
+                beta_2: 0.999,
+                epsilon: 1e-5,
+                weight_decay: None,
+            }
+            .init(None),
+        }
+    }
+}
+
 /// What a timed training step starts from: `device` with autodiff, seeded 0, a fresh
-/// network of `cfg` on it and an Adam optimiser.
+/// network of `cfg` on it and `adam`.
 pub(crate) fn fresh_training(
     device: &Device,
     cfg: &ModelConfig,
+    adam: StepAdam,
 ) -> Result<(Device, MultiTaskNet, ModuleOptimizer), TrainError> {
     let device = device.clone().autodiff();
     device.seed(0);
     let net = MultiTaskNet::new(cfg, &device)?;
-    Ok((device, net, AdamConfig::new().init()))
+    Ok((device, net, adam.optimizer()))
 }
 
 /// Times `runs` training steps of a fresh network of `cfg` at batch `batch` and input side
 /// `size` (after `warmup` untimed steps) on `device` (flex: burn's CPU backend, eager) with
-/// autodiff. Each step ends with a device synchronisation, so that a GPU backend's queued
+/// autodiff, the optimiser `adam`. Each step ends with a device synchronisation, so that a GPU backend's queued
 /// work is inside the step's time.
 pub fn time_train_steps(
     device: &Device,
@@ -53,8 +81,9 @@ pub fn time_train_steps(
     size: usize,
     warmup: usize,
     runs: usize,
+    adam: StepAdam,
 ) -> Result<Vec<Duration>, TrainError> {
-    let (device, mut net, mut optim) = fresh_training(device, cfg)?;
+    let (device, mut net, mut optim) = fresh_training(device, cfg, adam)?;
     let c = cfg.input.mode.channels();
     let values = bench_values(batch * c * size * size);
     let mut times = Vec::with_capacity(runs);

@@ -11,6 +11,7 @@ use mtgrasp_infer::{Backend, Predictor};
 use mtgrasp_model::gemm_conv::{TrainingConv, with_training_conv};
 use mtgrasp_model::{Device, InputMode, ModelConfig, MultiTaskNet, Tensor};
 use mtgrasp_scene::{ConfidentView, PostprocessConfig, Target};
+use mtgrasp_train::step_timing::StepAdam;
 use mtgrasp_train::step_timing::bench_values;
 use std::path::Path;
 use std::process::ExitCode;
@@ -480,14 +481,30 @@ struct ForwardRows {
     torch: Vec<Result<Stats, String>>,
 }
 
-/// burn's training step with burn's convolutions, then with the GEMM ones
-/// (mtgrasp_model::gemm_conv), and their rows' labels.
-fn training_convs(burn: &str) -> [(TrainingConv, String); 2] {
+/// burn's training step with burn's convolutions and Adam, then with the GEMM
+/// convolutions (mtgrasp_model::gemm_conv), the fused Adam (mtgrasp_train::fused_adam) and
+/// both, and their rows' labels.
+fn training_convs(burn: &str) -> [(TrainingConv, StepAdam, String); 4] {
     [
-        (TrainingConv::Burn, format!("training step, {burn} (Adam)")),
+        (
+            TrainingConv::Burn,
+            StepAdam::Burn,
+            format!("training step, {burn} (Adam)"),
+        ),
         (
             TrainingConv::Gemm,
+            StepAdam::Burn,
             format!("training step, {burn}, GEMM convolutions (Adam)"),
+        ),
+        (
+            TrainingConv::Burn,
+            StepAdam::Fused,
+            format!("training step, {burn}, fused Adam"),
+        ),
+        (
+            TrainingConv::Gemm,
+            StepAdam::Fused,
+            format!("training step, {burn}, GEMM convolutions, fused Adam"),
         ),
     ]
 }
@@ -694,9 +711,9 @@ impl<'a> SpeedBench<'a> {
         let a = self.a;
         let mut burn_train = Vec::new();
         if a.train_batch > 0 {
-            for (conv, label) in &training_convs(&self.burn) {
+            for (conv, adam, label) in &training_convs(&self.burn) {
                 eprintln!(
-                    "timing a {} training step ({conv:?} convolutions) ...",
+                    "timing a {} training step ({conv:?} convolutions, {adam:?} Adam) ...",
                     self.burn
                 );
                 let times = with_training_conv(*conv, || {
@@ -707,6 +724,7 @@ impl<'a> SpeedBench<'a> {
                         self.size,
                         1.min(a.warmup),
                         a.runs.min(5),
+                        *adam,
                     )
                 })?;
                 burn_train.push((label.clone(), Stats::of(&times)));
@@ -920,9 +938,9 @@ impl<'a> SpeedBench<'a> {
             return Ok(());
         }
         let steps = a.runs.min(3);
-        for (conv, label) in &training_convs(&self.burn) {
+        for (conv, adam, label) in &training_convs(&self.burn) {
             eprintln!(
-                "profiling a {} training step ({conv:?} convolutions) ...",
+                "profiling a {} training step ({conv:?} convolutions, {adam:?} Adam) ...",
                 self.burn
             );
             let p = with_training_conv(*conv, || {
@@ -933,6 +951,7 @@ impl<'a> SpeedBench<'a> {
                     self.size,
                     1.min(a.warmup),
                     steps,
+                    *adam,
                 )
             })?;
             println!(
