@@ -39,7 +39,7 @@ out = "{}"
 fn tiny_data(dir: &Path) -> std::path::PathBuf {
     let d = dir.join("data");
     std::fs::create_dir_all(&d).unwrap();
-    mtgrasp_train::synthetic::write_tiny_cornell(&d, 8, 72, 5, false).unwrap();
+    mtgrasp_testutil::synthetic::write_tiny_cornell(&d, 8, 72, 5, false).unwrap();
     d
 }
 

@@ -11,6 +11,8 @@
 //! line written straight to the terminal's stderr (libtest captures `println!`, so a
 //! printed "skipped" would not be seen).
 
+pub mod synthetic;
+
 use image::Rgb;
 use mtgrasp_data::image_io::{DepthImage, RgbImage, save_depth_png_mm, save_rgb};
 use mtgrasp_data::{GraspAnn, ObjectAnn, Sample};

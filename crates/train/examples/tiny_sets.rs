@@ -1,4 +1,4 @@
-//! Writes a tiny synthetic data set (see `mtgrasp_train::synthetic`) for smoke runs:
+//! Writes a tiny synthetic data set (see `mtgrasp_testutil::synthetic`) for smoke runs:
 //!
 //! ```text
 //! cargo run -p mtgrasp-train --example tiny_sets -- cornell OUT [N] [SIZE] [SEED]
@@ -26,8 +26,8 @@ fn main() -> ExitCode {
         let out = PathBuf::from(out);
         std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
         match kind.as_str() {
-            "cornell" => mtgrasp_train::synthetic::write_tiny_cornell(&out, n, size, seed, true),
-            "vmrd" => mtgrasp_train::synthetic::write_tiny_vmrd(&out, n, size, seed),
+            "cornell" => mtgrasp_testutil::synthetic::write_tiny_cornell(&out, n, size, seed, true),
+            "vmrd" => mtgrasp_testutil::synthetic::write_tiny_vmrd(&out, n, size, seed),
             _ => return Err(usage.into()),
         }
         .map_err(|e| e.to_string())?;

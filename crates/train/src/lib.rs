@@ -78,7 +78,6 @@ pub mod schedule;
 pub mod seeds;
 pub mod step_profile;
 pub mod step_timing;
-pub mod synthetic;
 pub mod trainer;
 pub mod validate;
 

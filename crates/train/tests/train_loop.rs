@@ -22,7 +22,7 @@ use common::{config, read_weights};
 fn data(dir: &Path, depth: bool) -> PathBuf {
     let d = dir.join("data");
     std::fs::create_dir_all(&d).unwrap();
-    mtgrasp_train::synthetic::write_tiny_cornell(&d, 8, 80, 3, depth).unwrap();
+    mtgrasp_testutil::synthetic::write_tiny_cornell(&d, 8, 80, 3, depth).unwrap();
     d
 }
 
@@ -252,7 +252,7 @@ fn rgd_network_trains_and_needs_depth() {
     // The same network on a set without depth: the error names the sample and the need.
     let no_depth = root.path().join("nodepth");
     std::fs::create_dir_all(&no_depth).unwrap();
-    mtgrasp_train::synthetic::write_tiny_cornell(&no_depth, 8, 80, 3, false).unwrap();
+    mtgrasp_testutil::synthetic::write_tiny_cornell(&no_depth, 8, 80, 3, false).unwrap();
     c.data.path = no_depth;
     c.train.out = root.path().join("rgd2");
     let e = {
@@ -266,7 +266,7 @@ fn rgd_network_trains_and_needs_depth() {
 fn multi_task_network_trains_on_vmrd_format_and_is_scored_with_map_g() {
     let root = tempfile::tempdir().unwrap();
     let d = root.path().join("vmrd");
-    mtgrasp_train::synthetic::write_tiny_vmrd(&d, 8, 64, 2).unwrap();
+    mtgrasp_testutil::synthetic::write_tiny_vmrd(&d, 8, 64, 2).unwrap();
     let mut c = config(&d, &root.path().join("run"), 1);
     c.data.split = SplitKind::ImageSets;
     c.model = ModelConfig::tiny_vmrd(64, &mtgrasp_data::VMRD_CLASSES);
@@ -434,10 +434,10 @@ fn extra_training_sets_join_training_only() {
     use mtgrasp_data::vmrd::{ImageSet, write_dataset};
     let root = tempfile::tempdir().unwrap();
     let main = root.path().join("main");
-    mtgrasp_train::synthetic::write_tiny_vmrd(&main, 8, 64, 2).unwrap();
+    mtgrasp_testutil::synthetic::write_tiny_vmrd(&main, 8, 64, 2).unwrap();
     // The extra set: 4 piles with ids of their own, all listed in its trainval but one.
     let raw = root.path().join("raw");
-    mtgrasp_train::synthetic::write_tiny_vmrd(&raw, 4, 64, 3).unwrap();
+    mtgrasp_testutil::synthetic::write_tiny_vmrd(&raw, 4, 64, 3).unwrap();
     let mut ds = mtgrasp_data::Dataset::load(&raw).unwrap();
     for s in &mut ds.samples {
         s.id = format!("loop-{}", s.id);

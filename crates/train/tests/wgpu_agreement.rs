@@ -299,7 +299,7 @@ fn training_on_wgpu_resumes_and_its_checkpoint_loads_on_flex() {
     let root = tempfile::tempdir().unwrap();
     let data = root.path().join("data");
     std::fs::create_dir_all(&data).unwrap();
-    mtgrasp_train::synthetic::write_tiny_cornell(&data, 8, 80, 3, true).unwrap();
+    mtgrasp_testutil::synthetic::write_tiny_cornell(&data, 8, 80, 3, true).unwrap();
     let quiet = || TrainOptions {
         quiet: true,
         ..TrainOptions::default()
