@@ -11,14 +11,14 @@ use mtgrasp_infer::{Backend, Predictor};
 use mtgrasp_model::gemm_conv::{TrainingConv, with_training_conv};
 use mtgrasp_model::{Device, InputMode, ModelConfig, MultiTaskNet, Tensor};
 use mtgrasp_scene::{ConfidentView, PostprocessConfig, Target};
+use mtgrasp_speed::{
+    Stats, TimedPath, TorchTwin, TwinOptions, burn_sgemm_gflops, next_stats, time_in_turn,
+};
 use mtgrasp_train::step_timing::StepAdam;
 use mtgrasp_train::step_timing::bench_values;
 use std::path::Path;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
-
-/// The twin script, written to a temporary folder when PyTorch is timed.
-const TORCH_TWIN: &str = include_str!("../../../../benches/torch_twin.py");
 
 /// Arguments of `mtgrasp bench`.
 #[derive(Args)]
@@ -55,82 +55,6 @@ pub struct BenchArgs {
     /// `wgpu:N`, `cuda:N`, see `predict --device`); ONNX Runtime and PyTorch run on the CPU.
     #[arg(long, default_value = "flex")]
     pub device: String,
-}
-
-/// Median, min and max of some runs, milliseconds.
-#[derive(Debug, Clone, Copy)]
-struct Stats {
-    median: f64,
-    min: f64,
-    max: f64,
-}
-
-impl Stats {
-    fn of(times: &[Duration]) -> Self {
-        let mut ms: Vec<f64> = times.iter().map(|d| d.as_secs_f64() * 1e3).collect();
-        ms.sort_by(f64::total_cmp);
-        let n = ms.len();
-        let median = if n == 0 {
-            f64::NAN
-        } else if n % 2 == 1 {
-            ms[n / 2]
-        } else {
-            (ms[n / 2 - 1] + ms[n / 2]) / 2.0
-        };
-        Self {
-            median,
-            min: ms.first().copied().unwrap_or(f64::NAN),
-            max: ms.last().copied().unwrap_or(f64::NAN),
-        }
-    }
-
-    fn from_json(v: &serde_json::Value) -> Option<Self> {
-        Some(Self {
-            median: v.get("median")?.as_f64()?,
-            min: v.get("min")?.as_f64()?,
-            max: v.get("max")?.as_f64()?,
-        })
-    }
-}
-
-/// A path of [`time_in_turn`]: one call of the measured work, which returns the time it
-/// measured itself (the PyTorch twin, whose pipe is not part of its time) or `None` to be
-/// timed from outside.
-type TimedPath<'a> = Box<dyn FnMut() -> anyhow::Result<Option<Duration>> + 'a>;
-
-/// Times several paths taking turns: every run times each path once, in order, so a slow
-/// phase of a shared machine falls on all of them alike. A path that fails is not run
-/// again and reports its error. Each turn starts with one untimed call: ONNX Runtime's
-/// worker threads spin for a while after a run, and on two cores the path timed right
-/// after it lost up to 40 % to that spinning (the demo network at batch 4); a pause
-/// instead of the extra call would time every path cold (ONNX Runtime three times slower
-/// on the demo network), not as a robot's loop runs it.
-fn time_in_turn(
-    warmup: usize,
-    runs: usize,
-    paths: &mut [TimedPath<'_>],
-) -> Vec<anyhow::Result<Stats>> {
-    let mut times: Vec<anyhow::Result<Vec<Duration>>> =
-        paths.iter().map(|_| Ok(Vec::with_capacity(runs))).collect();
-    for i in 0..warmup + runs {
-        for (f, t) in paths.iter_mut().zip(&mut times) {
-            let Ok(v) = t else { continue };
-            if let Err(e) = f() {
-                *t = Err(e);
-                continue;
-            }
-            let start = Instant::now();
-            match f() {
-                Ok(own) if i >= warmup => v.push(own.unwrap_or_else(|| start.elapsed())),
-                Ok(_) => {}
-                Err(e) => *t = Err(e),
-            }
-        }
-    }
-    times
-        .into_iter()
-        .map(|t| t.map(|v| Stats::of(&v)))
-        .collect()
 }
 
 fn check_args(a: &BenchArgs) -> anyhow::Result<()> {
@@ -198,204 +122,6 @@ fn describe(cfg: &ModelConfig) -> String {
         "{kind} width {}, {heads}, {:?} input",
         cfg.backbone.width_multiplier, cfg.input.mode
     )
-}
-
-/// float32 GEMM rate of burn on `dev`, GFLOP/s (median of 5 products of 1024x1024).
-fn burn_sgemm_gflops(dev: &Device) -> f64 {
-    let n = 1024;
-    let a: Tensor<2> = Tensor::ones([n, n], dev);
-    let b: Tensor<2> = Tensor::ones([n, n], dev);
-    let mut times = Vec::new();
-    for i in 0..7 {
-        let t = Instant::now();
-        let c = a.clone().matmul(b.clone());
-        let _ = c.into_data();
-        if i >= 2 {
-            times.push(t.elapsed());
-        }
-    }
-    let s = Stats::of(&times).median / 1e3;
-    2.0 * (n as f64).powi(3) / s / 1e9
-}
-
-/// The PyTorch twin, running with `--turns` so that it takes turns with the other paths:
-/// it answers `forward B` with one forward pass it timed itself, `finish` with the
-/// training step, the SGEMM rate and its versions.
-struct TorchTwin {
-    child: std::process::Child,
-    stdin: std::process::ChildStdin,
-    stdout: std::io::BufReader<std::process::ChildStdout>,
-    /// Where its stderr goes (a file: a pipe nobody reads while it runs could fill up).
-    stderr: std::path::PathBuf,
-}
-
-impl TorchTwin {
-    /// Starts the twin on `weights`, checks it against `onnx`, and waits until it is ready.
-    fn start(
-        a: &BenchArgs,
-        weights: &Path,
-        onnx: &Path,
-        size: usize,
-        dir: &Path,
-    ) -> Result<Self, String> {
-        use std::process::Stdio;
-        if a.python == "none" {
-            return Err("skipped (--python none)".into());
-        }
-        let script = dir.join("torch_twin.py");
-        std::fs::write(&script, TORCH_TWIN)
-            .map_err(|e| format!("writing {}: {e}", script.display()))?;
-        let stderr = dir.join("torch_twin.stderr");
-        let stderr_file = std::fs::File::create(&stderr)
-            .map_err(|e| format!("creating {}: {e}", stderr.display()))?;
-        let mut cmd = std::process::Command::new(&a.python);
-        cmd.arg(&script)
-            .arg("--weights")
-            .arg(weights)
-            .arg("--onnx")
-            .arg(onnx)
-            .args(["--size", &size.to_string(), "--turns"])
-            .args([
-                "--warmup",
-                &a.warmup.to_string(),
-                "--train-batch",
-                &a.train_batch.to_string(),
-                "--train-runs",
-                &a.runs.min(5).to_string(),
-            ])
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(stderr_file);
-        if let Some(t) = a.threads {
-            cmd.args(["--threads", &t.to_string()]);
-        }
-        let mut child = cmd
-            .spawn()
-            .map_err(|e| format!("could not run {}: {e}", a.python))?;
-        let mut stdin = child.stdin.take().expect("piped stdin");
-        let mut stdout = std::io::BufReader::new(child.stdout.take().expect("piped stdout"));
-        let head = exchange(&mut stdin, &mut stdout, None);
-        if head.as_ref().map_or(true, check_failed) {
-            drop(stdin);
-            return Err(Self::failure(child, &stderr, head));
-        }
-        Ok(TorchTwin {
-            child,
-            stdin,
-            stdout,
-            stderr,
-        })
-    }
-
-    /// Why the twin stopped, from its last line (`last`: a failed ONNX check, or why no
-    /// usable line came), its exit code and its stderr.
-    fn failure(
-        mut child: std::process::Child,
-        stderr: &Path,
-        last: Result<serde_json::Value, String>,
-    ) -> String {
-        let status = child.wait();
-        let stderr = std::fs::read_to_string(stderr).unwrap_or_default();
-        let stderr = stderr.trim();
-        match last {
-            Ok(h) if check_failed(&h) => format!(
-                "the PyTorch twin's outputs differ from the exported graph: {}",
-                h["onnx_check"]
-            ),
-            _ if status.as_ref().ok().and_then(|s| s.code()) == Some(3) => {
-                format!("PyTorch not timed: {stderr}")
-            }
-            last => format!(
-                "the PyTorch twin failed ({}, {}): {stderr}",
-                status.map_or_else(|e| e.to_string(), |s| s.to_string()),
-                last.err().unwrap_or_else(|| "stopped".into())
-            ),
-        }
-    }
-
-    /// One forward pass at `batch`, as the twin timed it (the pipe is not in the time).
-    fn forward(&mut self, batch: usize) -> anyhow::Result<Duration> {
-        let v = exchange(
-            &mut self.stdin,
-            &mut self.stdout,
-            Some(&format!("forward {batch}")),
-        )
-        .map_err(|e| anyhow::anyhow!("the PyTorch twin {e}"))?;
-        let ms = v["ms"]
-            .as_f64()
-            .filter(|ms| ms.is_finite() && *ms >= 0.0)
-            .with_context(|| format!("the PyTorch twin answered {v}"))?;
-        Ok(Duration::from_secs_f64(ms / 1e3))
-    }
-
-    /// Ends the turns: the twin times its training step and the SGEMM rate and prints its
-    /// report (the first line's fields with the rest).
-    fn finish(self) -> Result<serde_json::Value, String> {
-        let TorchTwin {
-            mut child,
-            mut stdin,
-            mut stdout,
-            stderr,
-        } = self;
-        let report = exchange(&mut stdin, &mut stdout, Some("finish"));
-        // the twin exits after its report, or on the end of its input where it had none
-        drop(stdin);
-        match report {
-            Ok(r) if r.is_object() => {
-                let _ = child.wait();
-                Ok(r)
-            }
-            Ok(_) => Err(Self::failure(
-                child,
-                &stderr,
-                Err("sent a report that is not a JSON object".into()),
-            )),
-            Err(e) => Err(Self::failure(child, &stderr, Err(e))),
-        }
-    }
-}
-
-/// Sends `command` to the twin (none: only reads) and reads its one-line JSON answer; the
-/// error reads after "the PyTorch twin".
-fn exchange(
-    stdin: &mut std::process::ChildStdin,
-    stdout: &mut std::io::BufReader<std::process::ChildStdout>,
-    command: Option<&str>,
-) -> Result<serde_json::Value, String> {
-    use std::io::{BufRead, Write};
-    if let Some(c) = command {
-        writeln!(stdin, "{c}")
-            .and_then(|_| stdin.flush())
-            .map_err(|e| format!("could not be written to: {e}"))?;
-    }
-    let mut line = String::new();
-    match stdout.read_line(&mut line) {
-        Ok(0) => Err("stopped".into()),
-        Ok(_) => serde_json::from_str(&line)
-            .map_err(|e| format!("answered with no JSON ({e}): {}", line.trim())),
-        Err(e) => Err(format!("could not be read: {e}")),
-    }
-}
-
-/// Whether the twin's first line reports a failed ONNX check.
-fn check_failed(head: &serde_json::Value) -> bool {
-    head["onnx_check"]["ok"] == serde_json::Value::Bool(false)
-}
-
-/// The stats of the next path timed in [`time_in_turn`] if `path` was set up and timed,
-/// else why it was not.
-fn next_stats<T>(
-    stats: &mut impl Iterator<Item = anyhow::Result<Stats>>,
-    path: &Result<T, String>,
-    what: &str,
-) -> Result<Stats, String> {
-    match path {
-        Ok(_) => stats
-            .next()
-            .unwrap_or_else(|| panic!("{what}'s path"))
-            .map_err(|e| e.to_string()),
-        Err(e) => Err(e.clone()),
-    }
 }
 
 /// A frame like a robot's: a 640x480 image of noise and, for depth inputs, a flat table
@@ -549,7 +275,13 @@ pub fn run(a: BenchArgs) -> anyhow::Result<ExitCode> {
         eprintln!("starting PyTorch (benches/torch_twin.py) ...");
     }
     let mut twin = TorchTwin::start(
-        &a,
+        &TwinOptions {
+            python: a.python.clone(),
+            threads: a.threads,
+            warmup: a.warmup,
+            train_batch: a.train_batch,
+            train_runs: a.runs.min(5),
+        },
         &bench.weights,
         &bench.onnx,
         bench.size,
@@ -961,72 +693,5 @@ impl<'a> SpeedBench<'a> {
             print!("{}", p.markdown());
         }
         Ok(())
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn paths_take_turns_and_a_failing_one_keeps_its_error() {
-        let order = std::cell::RefCell::new(Vec::new());
-        let mut calls_b = 0;
-        let mut paths: Vec<TimedPath<'_>> = vec![
-            Box::new(|| {
-                order.borrow_mut().push('a');
-                Ok(None)
-            }),
-            Box::new(|| {
-                order.borrow_mut().push('b');
-                calls_b += 1;
-                anyhow::ensure!(calls_b < 3, "b broke");
-                Ok(None)
-            }),
-        ];
-        let stats = time_in_turn(1, 3, &mut paths);
-        drop(paths);
-        // one warm-up and three runs, each turn an untimed call and a timed one: b fails
-        // at its third call and is not run again
-        let order: String = order.into_inner().into_iter().collect();
-        assert_eq!(order, "aabbaabaaaa");
-        assert_eq!(stats.len(), 2);
-        assert!(stats[0].is_ok());
-        assert!(
-            stats[1]
-                .as_ref()
-                .unwrap_err()
-                .to_string()
-                .contains("b broke")
-        );
-    }
-
-    #[test]
-    fn a_path_that_times_itself_is_given_its_own_time() {
-        let mut paths: Vec<TimedPath<'_>> = vec![Box::new(|| {
-            std::thread::sleep(Duration::from_millis(2));
-            Ok(Some(Duration::from_micros(700)))
-        })];
-        let s = time_in_turn(1, 3, &mut paths).pop().unwrap().unwrap();
-        assert_eq!((s.median, s.min, s.max), (0.7, 0.7, 0.7));
-    }
-
-    #[test]
-    fn stats_median_of_even_and_odd_counts() {
-        let d = |ms: u64| Duration::from_millis(ms);
-        let s = Stats::of(&[d(3), d(1), d(2)]);
-        assert_eq!((s.median, s.min, s.max), (2.0, 1.0, 3.0));
-        assert_eq!(Stats::of(&[d(1), d(2), d(3), d(10)]).median, 2.5);
-    }
-
-    #[test]
-    fn the_embedded_twin_is_the_repository_script() {
-        let on_disk = std::fs::read_to_string(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../../benches/torch_twin.py"
-        ))
-        .unwrap();
-        assert_eq!(on_disk, TORCH_TWIN);
-        assert!(TORCH_TWIN.contains("def main"));
     }
 }
