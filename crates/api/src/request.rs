@@ -13,7 +13,7 @@
 //! | `depth_range_m` | `[min, max]` metres, default `[0.05, 10]` | the depth sensor's range: a grasp whose depth lies outside gets a `pose_error` naming `depth`; within `[0.001, 100]` |
 //! | `target` | class name, or object index of the answer | plan the picks that reach it |
 //! | `last_seen` | `[xmin, ymin, xmax, ymax]` | the target's box in an earlier frame (invisible-target rule) |
-//! | `min_score` | number in `[0, 1]`, default 0.25 | objects and grasps scoring above it are answered |
+//! | `min_score` | number in `[0, 1]`, default: the network's calibrated gates, else 0.25 | objects and grasps scoring above it are answered |
 //! | `depth_offset_m` | number, default 0 | how far past the surface the finger tips close |
 //! | `gripper_width_mm` | number > 0 | the gripper's maximum opening: each pose says whether it fits |
 //! | `image_id` | string, default `"frame"` | echoed as `image` in the answer and the plan |
@@ -274,8 +274,9 @@ pub struct Parsed {
     pub target: Option<Target>,
     /// The target's box in an earlier frame.
     pub last_seen: Option<[f64; 4]>,
-    /// Objects and grasps scoring above it are answered.
-    pub min_score: f32,
+    /// Objects and grasps scoring above it are answered; `None` (left out): the network's
+    /// calibrated gates ([`crate::answer::Gates`]), else [`DEFAULT_MIN_SCORE`].
+    pub min_score: Option<f32>,
     /// Metres past the surface the finger tips close.
     pub depth_offset_m: f64,
     /// The gripper's maximum opening, millimetres.
@@ -298,7 +299,7 @@ impl Parsed {
             camera_to_robot: None,
             target: None,
             last_seen: None,
-            min_score: DEFAULT_MIN_SCORE,
+            min_score: None,
             depth_offset_m: 0.0,
             gripper_width_mm: None,
             image_id: image_id.into(),
@@ -517,10 +518,10 @@ impl RawFields {
                 Some(b)
             }
         };
-        let min_score = self
-            .number("min_score")?
-            .unwrap_or(f64::from(DEFAULT_MIN_SCORE));
-        if !(0.0..=1.0).contains(&min_score) {
+        let min_score = self.number("min_score")?;
+        if let Some(m) = min_score
+            && !(0.0..=1.0).contains(&m)
+        {
             return Err(ApiError::field("min_score", "must be in [0, 1]"));
         }
         let depth_offset_m = self.number("depth_offset_m")?.unwrap_or(0.0);
@@ -558,7 +559,7 @@ impl RawFields {
             camera_to_robot,
             target,
             last_seen,
-            min_score: min_score as f32,
+            min_score: min_score.map(|m| m as f32),
             depth_offset_m,
             gripper_width_mm,
             image_id,
@@ -716,7 +717,7 @@ mod tests {
         assert_eq!(p.image, [0, 1, 2]);
         assert_eq!(p.intrinsics.unwrap().cx, 320.0);
         assert_eq!(p.target, Some(Target::Class("cup".into())));
-        assert_eq!(p.min_score, 0.25);
+        assert_eq!(p.min_score, None);
         assert!(p.depth.is_none());
         let p = parse(r#"{"image": "AAEC", "target": 2}"#).unwrap();
         assert_eq!(p.target, Some(Target::Index(2)));

@@ -201,6 +201,11 @@ pub fn predict_images(
     let (predictor, weights) = Predictor::load(&req.weights, device, req.postprocess.clone())?;
     let predictor = predictor.with_backend(req.backend)?;
     let min_score = predictor.min_score_or(req.min_score, DEFAULT_MIN_SCORE);
+    // Paired grasps at the calibration's grasp gate unless --min-score is given.
+    let grasp_min_score = match (req.min_score, predictor.calibration()) {
+        (None, Some(c)) => c.grasp_min_score.unwrap_or(min_score),
+        _ => min_score,
+    };
     if let Some(t) = &req.target {
         t.check_known(&predictor.config().classes)?;
     }
@@ -213,7 +218,7 @@ pub fn predict_images(
     let mut results = Vec::with_capacity(images.len());
     let mut failed = Vec::new();
     for path in &images {
-        match predict_one(req, &predictor, path, min_score) {
+        match predict_one(req, &predictor, path, (min_score, grasp_min_score)) {
             Ok(result) => {
                 on_image(&result);
                 results.push(result);
@@ -239,7 +244,7 @@ fn predict_one(
     req: &PredictRequest,
     predictor: &Predictor,
     path: &Path,
-    min_score: f32,
+    (min_score, grasp_min_score): (f32, f32),
 ) -> Result<ImageResult, InferError> {
     let id = image_id(path);
     let (mut rgb, note) = load_colour(path)?;
@@ -252,7 +257,7 @@ fn predict_one(
     // relations), so that `mtgrasp plan --pred` on the file gives this same plan.
     let record = scene.to_record(&id);
     let scene = Scene::from_record(&record)?;
-    let view = ConfidentView::new(&scene, min_score)?;
+    let view = ConfidentView::with_gates(&scene, min_score, grasp_min_score)?;
     let plan = match &req.target {
         Some(t) => Some(view.plan(&id, t, None)?),
         None => None,

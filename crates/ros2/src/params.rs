@@ -10,7 +10,7 @@
 //!     camera_to_robot:             # the camera's pose in the robot base frame:
 //!       translation: [0.3, 0.0, 1.0]          #   translation + quaternion [x, y, z, w],
 //!       rotation: [1.0, 0.0, 0.0, 0.0]        #   or 16 numbers row-major (camera_pose.txt)
-//!     min_score: 0.25
+//!     min_score: 0.25              # left out: the network's calibrated gates
 //!     gripper_width_mm: 85
 //!     depth_offset_m: 0.0
 //!     depth_range_m: [0.05, 10.0]
@@ -121,8 +121,9 @@ pub struct Params {
     pub frame_id: String,
     /// The camera's pose in the robot base frame, checked rigid.
     pub camera_to_robot: Option<Transform4>,
-    /// Objects and grasps scoring above it are answered. Default 0.25.
-    pub min_score: f32,
+    /// Objects and grasps scoring above it are answered. Default (`None`): the network's
+    /// calibrated gates (`calibration.toml` beside its weights), else 0.25.
+    pub min_score: Option<f32>,
     /// The gripper's maximum opening, millimetres.
     pub gripper_width_mm: Option<f64>,
     /// Metres past the surface the finger tips close. Default 0.
@@ -145,7 +146,7 @@ impl Default for Params {
             target: None,
             frame_id: "base_link".into(),
             camera_to_robot: None,
-            min_score: mtgrasp_api::request::DEFAULT_MIN_SCORE,
+            min_score: None,
             gripper_width_mm: None,
             depth_offset_m: 0.0,
             depth_range_m: [DEFAULT_DEPTH_RANGE_M.0, DEFAULT_DEPTH_RANGE_M.1],
@@ -242,8 +243,10 @@ impl Params {
                 Some(t)
             }
         };
-        let min_score = f.min_score.unwrap_or(d.min_score);
-        if !(0.0..=1.0).contains(&min_score) {
+        let min_score = f.min_score.or(d.min_score);
+        if let Some(m) = min_score
+            && !(0.0..=1.0).contains(&m)
+        {
             return Err("min_score must be in [0, 1]".into());
         }
         if let Some(g) = f.gripper_width_mm

@@ -6,7 +6,7 @@
 use crate::frame;
 use crate::msg::{CameraInfo, Header, Image, Point, Pose, PoseArray, PoseStamped, Quaternion};
 use crate::params::Params;
-use mtgrasp_api::answer::answer;
+use mtgrasp_api::answer::{Gates, answer};
 use mtgrasp_api::decode::{check_same_size, prepare_input};
 use mtgrasp_api::{ApiError, DetectResponse, Parsed};
 use mtgrasp_data::DepthImage;
@@ -126,9 +126,23 @@ fn pose(p: &FramePose) -> Pose {
 /// A target the frame cannot plan for (an object index beyond its objects) does not drop
 /// the frame, as it is a 400 for `serve`: the frame is answered without a plan, with a note
 /// saying why.
-pub fn finish(p: &Prepared, scene: &Scene, frame_id: &str) -> Result<Outputs, ApiError> {
-    let run =
-        |parsed: &Parsed, notes| answer(parsed, scene, p.depth.as_ref(), p.width, p.height, notes);
+pub fn finish(
+    p: &Prepared,
+    scene: &Scene,
+    frame_id: &str,
+    gates: Gates,
+) -> Result<Outputs, ApiError> {
+    let run = |parsed: &Parsed, notes| {
+        answer(
+            parsed,
+            scene,
+            p.depth.as_ref(),
+            p.width,
+            p.height,
+            notes,
+            gates,
+        )
+    };
     let answer = match run(&p.parsed, Vec::new()) {
         Err(e) if e.field.as_deref() == Some("target") && p.parsed.target.is_some() => {
             let untargeted = Parsed {

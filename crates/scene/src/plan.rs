@@ -196,7 +196,7 @@ pub struct ConfidentView<'a> {
     /// The objects' threshold (and the grasps', unless [`ConfidentView::with_gates`] set
     /// another).
     pub min_score: f32,
-    /// The grasps' threshold (paired grasps and the scene's grasp list).
+    /// The paired grasps' threshold.
     pub grasp_min_score: f32,
 }
 
@@ -206,10 +206,11 @@ impl<'a> ConfidentView<'a> {
         Self::with_gates(full, min_score, min_score)
     }
 
-    /// The view of `full` with objects above `min_score` and grasps above
-    /// `grasp_min_score` (both in `[0, 1]`): a network calibrated to plan with its best
-    /// paired grasp even when that grasp scores lower than the objects' gate
-    /// (`calibration.toml`'s `grasp_min_score`).
+    /// The view of `full` with objects (and the scene's grasp list) above `min_score`, and
+    /// each kept object's paired grasp above `grasp_min_score` (both in `[0, 1]`): a
+    /// network calibrated to plan with an object's best paired grasp even when that grasp
+    /// scores lower than the objects' gate (`calibration.toml`'s `grasp_min_score`), while
+    /// the loose grasps shown and answered stay at the objects' gate.
     pub fn with_gates(
         full: &'a Scene,
         min_score: f32,
@@ -225,7 +226,15 @@ impl<'a> ConfidentView<'a> {
                 )));
             }
         }
-        let (scene, original) = full.confident(min_score, grasp_min_score);
+        let (mut scene, original) = full.confident(min_score, min_score);
+        if grasp_min_score != min_score {
+            for (o, &i) in scene.objects.iter_mut().zip(&original) {
+                o.grasp = full.objects[i]
+                    .grasp
+                    .clone()
+                    .filter(|g| g.score > grasp_min_score);
+            }
+        }
         Ok(Self {
             full,
             scene,

@@ -294,6 +294,27 @@ mod tests {
         }
     }
 
+    /// With a lower grasp gate, an object keeps a paired grasp scoring between the two
+    /// gates, while the loose grasp list stays at the objects' gate.
+    #[test]
+    fn a_lower_grasp_gate_keeps_weak_paired_grasps_only() {
+        let mut s = example_scene();
+        if let Some(g) = s.objects[0].grasp.as_mut() {
+            g.score = 0.1;
+        }
+        s.grasps[0].score = 0.1;
+        let same = crate::ConfidentView::new(&s, 0.3).unwrap();
+        assert!(same.scene.objects[0].grasp.is_none());
+        let gated = crate::ConfidentView::with_gates(&s, 0.3, 0.05).unwrap();
+        assert_eq!(gated.scene.objects.len(), 2);
+        assert_eq!(
+            gated.scene.objects[0].grasp.as_ref().map(|g| g.score),
+            Some(0.1)
+        );
+        assert!(gated.scene.grasps.is_empty(), "{:?}", gated.scene.grasps);
+        assert!(crate::ConfidentView::with_gates(&s, 0.3, 1.5).is_err());
+    }
+
     #[test]
     fn confident_view_keeps_strong_objects_and_reindexes_relations() {
         let mut s = example_scene();

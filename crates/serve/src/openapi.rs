@@ -90,7 +90,7 @@ fn request_schema(binary: bool) -> Value {
         "camera_to_robot": opt(matrix),
         "target": opt(json!({"oneOf": [{"type": "string", "minLength": 1}, {"type": "integer", "minimum": 0}]})),
         "last_seen": opt(last_seen),
-        "min_score": opt(json!({"type": "number", "minimum": 0, "maximum": 1})),
+        "min_score": opt(json!({"type": "number", "minimum": 0, "maximum": 1, "description": "objects and grasps scoring above it are answered; left out: the network's calibrated gates (calibration.toml beside its weights), else 0.25"})),
         "depth_offset_m": opt(json!({"type": "number", "minimum": -10, "maximum": 10})),
         "gripper_width_mm": opt(json!({"type": "number", "minimum": 0, "exclusiveMinimum": true})),
         "image_id": opt(json!({"type": "string", "maxLength": 256})),

@@ -181,6 +181,8 @@ impl ServeConfig {
 struct AppState {
     jobs: mpsc::Sender<Job>,
     config: ModelConfig,
+    /// The answers' gates when a request leaves `min_score` out.
+    gates: mtgrasp_api::answer::Gates,
     info: ModelInfo,
     limits: Limits,
     metrics: Arc<Metrics>,
@@ -293,6 +295,7 @@ pub fn start(cfg: ServeConfig) -> Result<RunningServer, ServeError> {
     let state = Arc::new(AppState {
         jobs: w.jobs,
         config: w.config,
+        gates: w.gates,
         info,
         limits: cfg.limits.clone(),
         metrics: Arc::new(Metrics::default()),

@@ -35,6 +35,9 @@ pub(crate) struct Worker {
     pub jobs: mpsc::Sender<Job>,
     pub config: ModelConfig,
     pub weights: PathBuf,
+    /// The answers' gates when a request leaves `min_score` out: the weights'
+    /// calibration's, else the defaults.
+    pub gates: mtgrasp_api::answer::Gates,
     pub thread: JoinHandle<()>,
 }
 
@@ -63,7 +66,12 @@ pub(crate) fn spawn(
                 });
             let predictor = match loaded {
                 Ok((p, file)) => {
-                    let _ = ready_tx.send(Ok((p.config().clone(), file)));
+                    let c = p.calibration();
+                    let gates = mtgrasp_api::answer::Gates::calibrated(
+                        c.map(|c| c.min_score),
+                        c.and_then(|c| c.grasp_min_score),
+                    );
+                    let _ = ready_tx.send(Ok((p.config().clone(), file, gates)));
                     p
                 }
                 Err(e) => {
@@ -89,10 +97,11 @@ pub(crate) fn spawn(
         })
         .map_err(|e| ServeError::Io(format!("cannot start the network thread: {e}")))?;
     match ready_rx.recv() {
-        Ok(Ok((config, weights))) => Ok(Worker {
+        Ok(Ok((config, weights, gates))) => Ok(Worker {
             jobs: tx,
             config,
             weights,
+            gates,
             thread,
         }),
         Ok(Err(e)) => {

@@ -432,8 +432,9 @@ async fn run_detect(
     let queue = out.started.saturating_duration_since(enqueued);
     let t_post = Instant::now();
     let p3 = parsed.clone();
+    let gates = st.gates;
     let mut answer = tokio::task::spawn_blocking(move || {
-        answer(&p3, &scene, depth.as_ref(), width, height, notes)
+        answer(&p3, &scene, depth.as_ref(), width, height, notes, gates)
     })
     .await
     .map_err(|_| internal("post-processing failed"))??;
