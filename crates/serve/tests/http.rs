@@ -519,3 +519,32 @@ fn model_health_metrics_viewer_and_openapi_describe_every_route() {
     );
     server.shutdown().unwrap();
 }
+
+/// A request without `min_score` is answered at the gates of the weights' calibration
+/// (`calibration.toml` beside them); one with `min_score` at that score; weights without a
+/// calibration at 0.25.
+#[test]
+fn a_request_without_min_score_gets_the_calibrated_gate() {
+    let dir = tempfile::tempdir().unwrap();
+    let answer_gate = |c: &mtgrasp_serve::Client, min_score: Option<f32>| {
+        let mut req = DetectRequest::new(&image(96, 64, false));
+        req.min_score = min_score;
+        let body = serde_json::to_vec(&req).unwrap();
+        let r = c.post("/v1/detect", "application/json", &body).unwrap();
+        assert_eq!(r.status, 200, "{}", String::from_utf8_lossy(&r.body));
+        let a: mtgrasp_serve::DetectResponse = serde_json::from_value(r.json().unwrap()).unwrap();
+        a.min_score
+    };
+    {
+        let (_s, c) = serve_tiny(dir.path(), Limits::default());
+        assert_eq!(answer_gate(&c, None), 0.25);
+    }
+    std::fs::write(
+        dir.path().join("calibration.toml"),
+        "relation_score_threshold = 0.4\nmin_score = 0.35\ngrasp_min_score = 0.01\n",
+    )
+    .unwrap();
+    let (_s, c) = serve_tiny(dir.path(), Limits::default());
+    assert_eq!(answer_gate(&c, None), 0.35);
+    assert_eq!(answer_gate(&c, Some(0.1)), 0.1);
+}
