@@ -417,7 +417,14 @@ fn config_changes(out: &Path, cfg: &TrainConfig) -> Result<Vec<String>, TrainErr
         text.parse::<toml::Table>()
             .map_err(|e| TrainError::file(what, format!("not a TOML table: {e}")))
     };
-    let saved = parse(&String::from_utf8_lossy(&bytes), &path)?;
+    let saved_text = String::from_utf8_lossy(&bytes);
+    // Read through this version's configuration first, so that a setting an older
+    // version did not write (a newer field at its default) is not a difference; a file
+    // this version cannot read is compared as written.
+    let saved = match TrainConfig::from_toml(&saved_text, &path).map(|c| c.to_toml()) {
+        Ok(Ok(normalised)) => parse(&normalised, &path)?,
+        _ => parse(&saved_text, &path)?,
+    };
     let now_text = cfg.to_toml().map_err(|m| TrainError::file(&path, m))?;
     let now = parse(&now_text, &path)?;
     let mut diffs = Vec::new();

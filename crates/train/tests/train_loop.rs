@@ -462,3 +462,29 @@ fn extra_training_sets_join_training_only() {
         .to_string();
     assert!(e.contains("also in") && e.contains("00001"), "{e}");
 }
+
+/// A run written by an older version, whose config.toml lacks a setting added since (at
+/// its default), resumes without --allow-config-change: the saved file is read through
+/// the current configuration before the two are compared.
+#[test]
+fn a_run_without_a_newer_default_setting_resumes() {
+    let root = tempfile::tempdir().unwrap();
+    let d = data(root.path(), false);
+    let out = root.path().join("old");
+    {
+        let _g = INIT.lock().unwrap();
+        run(&config(&d, &out, 1), quiet()).unwrap();
+    }
+    let path = out.join("config.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    assert!(text.contains("conv = "), "{text}");
+    let older: String = text
+        .lines()
+        .filter(|l| !l.trim_start().starts_with("conv = "))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(&path, older).unwrap();
+    let r = run(&config(&d, &out, 2), resuming()).unwrap();
+    assert_eq!(r.state.epochs_done, 2);
+    assert!(!out.join("config-changes.txt").exists());
+}
