@@ -37,27 +37,25 @@ pub fn build_optimizer(cfg: &OptimConfig) -> ModuleOptimizer {
             clip_norm,
             fused,
             ..
-        } if fused => crate::fused_adam::FusedAdam {
-            beta_1: beta1 as f32,
-            beta_2: beta2 as f32,
-            epsilon: epsilon as f32,
-            weight_decay: (weight_decay > 0.0).then_some(weight_decay as f32),
+        } => {
+            if fused {
+                crate::fused_adam::FusedAdam {
+                    beta_1: beta1 as f32,
+                    beta_2: beta2 as f32,
+                    epsilon: epsilon as f32,
+                    weight_decay: (weight_decay > 0.0).then_some(weight_decay as f32),
+                }
+                .init(clip_norm.map(|c| c as f32))
+            } else {
+                // burn's own Adam (`optim.fused = false`).
+                AdamConfig::new()
+                    .with_beta_1(beta1 as f32)
+                    .with_beta_2(beta2 as f32)
+                    .with_epsilon(epsilon as f32)
+                    .with_weight_decay(decay(weight_decay))
+                    .with_grad_clipping(clip(clip_norm))
+                    .init()
+            }
         }
-        .init(clip_norm.map(|c| c as f32)),
-        // burn's own Adam (`optim.fused = false`).
-        OptimConfig::Adam {
-            beta1,
-            beta2,
-            epsilon,
-            weight_decay,
-            clip_norm,
-            ..
-        } => AdamConfig::new()
-            .with_beta_1(beta1 as f32)
-            .with_beta_2(beta2 as f32)
-            .with_epsilon(epsilon as f32)
-            .with_weight_decay(decay(weight_decay))
-            .with_grad_clipping(clip(clip_norm))
-            .init(),
     }
 }
