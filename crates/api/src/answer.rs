@@ -3,7 +3,7 @@
 //! ROS 2 node publishes the same JSON and the poses as messages.
 
 use crate::error::{ApiError, quote};
-use crate::request::{DEFAULT_MIN_SCORE, DetectResponse, DetectedObject, Parsed, TimingsMs};
+use crate::request::{DetectResponse, DetectedObject, Parsed, TimingsMs};
 use mtgrasp_data::DepthImage;
 use mtgrasp_geometry::BBox;
 use mtgrasp_geometry::camera::{DepthView, grasp_pose};
@@ -36,46 +36,8 @@ pub fn ms(d: Duration) -> f64 {
 }
 
 /// The gates a front door answers with when a request leaves `min_score` out: the
-/// network's calibrated ones (`calibration.toml`: objects, and paired grasps), else
-/// [`DEFAULT_MIN_SCORE`] for both. A request's `min_score` gates both.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Gates {
-    /// Objects (and the answer's grasp list) scoring above this.
-    pub objects: f32,
-    /// An object's paired grasp scoring above this.
-    pub grasps: f32,
-}
-
-impl Default for Gates {
-    fn default() -> Self {
-        Self {
-            objects: DEFAULT_MIN_SCORE,
-            grasps: DEFAULT_MIN_SCORE,
-        }
-    }
-}
-
-impl Gates {
-    /// The calibrated gates (`min_score`, `grasp_min_score` of a calibration file, the
-    /// latter defaulting to the former), or the defaults without one.
-    pub fn calibrated(min_score: Option<f32>, grasp_min_score: Option<f32>) -> Self {
-        match min_score {
-            Some(m) => Self {
-                objects: m,
-                grasps: grasp_min_score.unwrap_or(m),
-            },
-            None => Self::default(),
-        }
-    }
-
-    /// The gates of a request that gives `min_score` (both) or leaves it out (these).
-    pub fn for_request(self, min_score: Option<f32>) -> Self {
-        min_score.map_or(self, |m| Self {
-            objects: m,
-            grasps: m,
-        })
-    }
-}
+/// network's (`Predictor::gates`: its calibration's, else the default).
+pub use mtgrasp_scene::Gates;
 
 /// The answer for one frame: the confident view at `gates` (the request's `min_score`
 /// when it gives one), the plan, the poses (`batch_size` 1 and zero timings, for the
@@ -89,7 +51,7 @@ pub fn answer(
     mut notes: Vec<String>,
     gates: Gates,
 ) -> Result<DetectResponse, ApiError> {
-    let g = gates.for_request(p.min_score);
+    let g = gates.with_min_score(p.min_score);
     let view = ConfidentView::with_gates(scene, g.objects, g.grasps)
         .map_err(|e| ApiError::field("min_score", e.to_string()))?;
     let record = view.scene.to_record(&p.image_id);

@@ -308,8 +308,8 @@ impl Parsed {
     }
 }
 
-/// `min_score` when a request leaves it out.
-pub const DEFAULT_MIN_SCORE: f32 = 0.25;
+/// `min_score` when a request leaves it out and the network has no calibration.
+pub use mtgrasp_scene::DEFAULT_MIN_SCORE;
 
 /// An out-of-bounds pose input as a 400 naming its field.
 fn out_of_bounds(e: OutOfBounds) -> ApiError {

@@ -36,7 +36,7 @@
 //! - The network time includes reading the outputs back (where a lazy backend finishes).
 //! - The thresholds chosen for a network on validation piles travel with its weights as
 //!   `calibration.toml` ([`calibration`]): loading applies its relation threshold, and
-//!   [`Predictor::min_score_or`] gives its object-score gate to plan with.
+//!   [`Predictor::gates`] gives its gates to plan with.
 //! - [`Backend::Ort`] (cargo feature `ort`) runs the same network exported to ONNX in
 //!   ONNX Runtime; decoding and post-processing are shared.
 

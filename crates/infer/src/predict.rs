@@ -19,7 +19,8 @@ use mtgrasp_data::image_io::load_depth;
 use mtgrasp_model::Device;
 use mtgrasp_scene::draw::{DrawStyle, draw_scene};
 use mtgrasp_scene::{
-    ConfidentView, PickPlan, PostprocessConfig, PredictionRecord, Scene, Target, write_predictions,
+    ConfidentView, Gates, PickPlan, PostprocessConfig, PredictionRecord, Scene, Target,
+    write_predictions,
 };
 use std::path::{Path, PathBuf};
 
@@ -51,9 +52,7 @@ pub struct PredictRequest {
     pub min_score: Option<f32>,
 }
 
-/// The gate of pictures and plans for a network without a calibration: Darknet's
-/// detection threshold (`-thresh 0.25`).
-pub const DEFAULT_MIN_SCORE: f32 = 0.25;
+pub use mtgrasp_scene::DEFAULT_MIN_SCORE;
 
 /// The outcome for one image.
 #[derive(Debug, Clone)]
@@ -200,12 +199,8 @@ pub fn predict_images(
     let device: Device = mtgrasp_model::device_from_name(&req.device)?;
     let (predictor, weights) = Predictor::load(&req.weights, device, req.postprocess.clone())?;
     let predictor = predictor.with_backend(req.backend)?;
-    let min_score = predictor.min_score_or(req.min_score, DEFAULT_MIN_SCORE);
-    // Paired grasps at the calibration's grasp gate unless --min-score is given.
-    let grasp_min_score = match (req.min_score, predictor.calibration()) {
-        (None, Some(c)) => c.grasp_min_score.unwrap_or(min_score),
-        _ => min_score,
-    };
+    // The calibration's gates unless --min-score is given.
+    let gates = predictor.gates().with_min_score(req.min_score);
     if let Some(t) = &req.target {
         t.check_known(&predictor.config().classes)?;
     }
@@ -218,7 +213,7 @@ pub fn predict_images(
     let mut results = Vec::with_capacity(images.len());
     let mut failed = Vec::new();
     for path in &images {
-        match predict_one(req, &predictor, path, (min_score, grasp_min_score)) {
+        match predict_one(req, &predictor, path, gates) {
             Ok(result) => {
                 on_image(&result);
                 results.push(result);
@@ -244,7 +239,7 @@ fn predict_one(
     req: &PredictRequest,
     predictor: &Predictor,
     path: &Path,
-    (min_score, grasp_min_score): (f32, f32),
+    gates: Gates,
 ) -> Result<ImageResult, InferError> {
     let id = image_id(path);
     let (mut rgb, note) = load_colour(path)?;
@@ -257,7 +252,7 @@ fn predict_one(
     // relations), so that `mtgrasp plan --pred` on the file gives this same plan.
     let record = scene.to_record(&id);
     let scene = Scene::from_record(&record)?;
-    let view = ConfidentView::with_gates(&scene, min_score, grasp_min_score)?;
+    let view = ConfidentView::with_gates(&scene, gates.objects, gates.grasps)?;
     let plan = match &req.target {
         Some(t) => Some(view.plan(&id, t, None)?),
         None => None,
@@ -271,7 +266,7 @@ fn predict_one(
     }
     Ok(ImageResult {
         shown_objects: view.scene.objects.len(),
-        min_score,
+        min_score: gates.objects,
         path: path.to_path_buf(),
         record,
         id,

@@ -15,7 +15,7 @@ use mtgrasp_model::{
     Detections, Device, HeadOutputs, InputTransform, ModelConfig, MultiTaskNet, decode,
     prepare_chw, stack_inputs,
 };
-use mtgrasp_scene::{PostprocessConfig, Scene, postprocess};
+use mtgrasp_scene::{Gates, PostprocessConfig, Scene, postprocess};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -192,11 +192,12 @@ impl Predictor {
         self.calibration.as_ref()
     }
 
-    /// The object-score gate to plan with: `flag` when the user gave one, else the
-    /// calibration's `min_score`, else `default`.
-    pub fn min_score_or(&self, flag: Option<f32>, default: f32) -> f32 {
-        flag.or(self.calibration.as_ref().map(|c| c.min_score))
-            .unwrap_or(default)
+    /// The gates to plan with: the calibration's, else the default
+    /// ([`mtgrasp_scene::DEFAULT_MIN_SCORE`] for objects and grasps).
+    pub fn gates(&self) -> Gates {
+        self.calibration
+            .as_ref()
+            .map_or_else(Gates::default, Calibration::gates)
     }
 
     /// The network's configuration.

@@ -21,7 +21,7 @@ use crate::pairing::Pairer;
 use crate::params::{Params, Topics};
 use crate::process::{self, Frame, Outputs};
 use crate::{NodeConfig, Ros2Error, log};
-use mtgrasp_api::answer::{Gates, check_target_class, ms};
+use mtgrasp_api::answer::{check_target_class, ms};
 use mtgrasp_api::{ApiError, TimingsMs};
 use mtgrasp_infer::Predictor;
 use mtgrasp_model::ModelConfig;
@@ -474,9 +474,7 @@ fn answer_frame(
         .next()
         .ok_or_else(|| internal("the network answered no scene".into()))?;
     let t_post = Instant::now();
-    let c = predictor.calibration();
-    let gates = Gates::calibrated(c.map(|c| c.min_score), c.and_then(|c| c.grasp_min_score));
-    let mut o = process::finish(&prepared, &scene, &params.frame_id, gates)?;
+    let mut o = process::finish(&prepared, &scene, &params.frame_id, predictor.gates())?;
     o.answer.timings_ms = TimingsMs {
         queue: 0.0,
         preprocess: ms(preprocess),

@@ -44,7 +44,9 @@ pub mod scene;
 pub use error::SceneError;
 pub use graph::{DroppedRelation, Relation, RelationGraph};
 pub use mtgrasp_detections::{GraspDet, ObjectDet};
-pub use plan::{ConfidentView, PickPlan, PickStep, StepReason, Target, plan_pick};
+pub use plan::{
+    ConfidentView, DEFAULT_MIN_SCORE, Gates, PickPlan, PickStep, StepReason, Target, plan_pick,
+};
 pub use postprocess::{PairingOverlap, PostprocessConfig, RelationOverlap, postprocess};
 pub use predictions::{
     PairedGrasp, PredGrasp, PredObject, PredRelation, PredictionRecord, PredictionsError,

@@ -180,6 +180,43 @@ impl PickPlan {
     }
 }
 
+/// The gate of plans and pictures for a network without a calibration: Darknet's detection
+/// threshold (`-thresh 0.25`). The front doors (`predict`, `sim-bench`, `serve`, `ros2`)
+/// all default to it.
+pub const DEFAULT_MIN_SCORE: f32 = 0.25;
+
+/// The two gates of a plan ([`ConfidentView::with_gates`]): objects (and the loose grasps
+/// shown) scoring above `objects`, and an object's paired grasp scoring above `grasps`. A
+/// calibrated network brings its own (`calibration.toml`); the default is
+/// [`DEFAULT_MIN_SCORE`] for both.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gates {
+    /// The objects' gate.
+    pub objects: f32,
+    /// The paired grasps' gate.
+    pub grasps: f32,
+}
+
+impl Default for Gates {
+    fn default() -> Self {
+        Self {
+            objects: DEFAULT_MIN_SCORE,
+            grasps: DEFAULT_MIN_SCORE,
+        }
+    }
+}
+
+impl Gates {
+    /// These gates, or, when the user gives one (`--min-score`, a request's `min_score`),
+    /// that score for both.
+    pub fn with_min_score(self, min_score: Option<f32>) -> Self {
+        min_score.map_or(self, |m| Self {
+            objects: m,
+            grasps: m,
+        })
+    }
+}
+
 /// The confident view of a post-processed scene, what a robot should act on and a picture
 /// should show: the objects and grasps scoring above `min_score` ([`Scene::confident`]),
 /// and the map from the view's object indices to the full scene's. This is the one
@@ -226,15 +263,7 @@ impl<'a> ConfidentView<'a> {
                 )));
             }
         }
-        let (mut scene, original) = full.confident(min_score, min_score);
-        if grasp_min_score != min_score {
-            for (o, &i) in scene.objects.iter_mut().zip(&original) {
-                o.grasp = full.objects[i]
-                    .grasp
-                    .clone()
-                    .filter(|g| g.score > grasp_min_score);
-            }
-        }
+        let (scene, original) = full.confident(min_score, grasp_min_score);
         Ok(Self {
             full,
             scene,

@@ -96,8 +96,10 @@ impl Scene {
 
     /// The confident part of the scene, what a robot should act on and a picture should
     /// show: objects with score above `min_object_score` (their paired grasp kept when its
-    /// score is above `min_grasp_score`), grasps above `min_grasp_score`, and the relations
-    /// (kept and dropped) between kept objects, re-indexed. Order is kept.
+    /// score is above `min_paired_grasp_score`), the loose grasps above `min_object_score`,
+    /// and the relations (kept and dropped) between kept objects, re-indexed. Order is
+    /// kept. The paired grasps have a gate of their own so that a calibrated network plans
+    /// with an object's best grasp even when it scores below the objects' gate.
     ///
     /// The predictions file holds every detection above the evaluation thresholds (0.01,
     /// as the reference scores); this is the view for planning and drawing, through
@@ -108,7 +110,11 @@ impl Scene {
     /// Also returns, for each kept object, its index in `self`: the objects of a
     /// post-processed scene are sorted best first, so this is `0..n`; a hand-edited file
     /// may differ.
-    pub fn confident(&self, min_object_score: f32, min_grasp_score: f32) -> (Scene, Vec<usize>) {
+    pub fn confident(
+        &self,
+        min_object_score: f32,
+        min_paired_grasp_score: f32,
+    ) -> (Scene, Vec<usize>) {
         let mut new_index = vec![None; self.objects.len()];
         let mut objects = Vec::new();
         let mut original = Vec::new();
@@ -117,7 +123,7 @@ impl Scene {
                 new_index[i] = Some(objects.len());
                 original.push(i);
                 let mut o = o.clone();
-                o.grasp = o.grasp.filter(|g| g.score > min_grasp_score);
+                o.grasp = o.grasp.filter(|g| g.score > min_paired_grasp_score);
                 objects.push(o);
             }
         }
@@ -133,7 +139,7 @@ impl Scene {
             grasps: self
                 .grasps
                 .iter()
-                .filter(|g| g.score > min_grasp_score)
+                .filter(|g| g.score > min_object_score)
                 .cloned()
                 .collect(),
             relations: self.relations.iter().filter_map(remap).collect(),

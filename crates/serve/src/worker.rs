@@ -66,12 +66,7 @@ pub(crate) fn spawn(
                 });
             let predictor = match loaded {
                 Ok((p, file)) => {
-                    let c = p.calibration();
-                    let gates = mtgrasp_api::answer::Gates::calibrated(
-                        c.map(|c| c.min_score),
-                        c.and_then(|c| c.grasp_min_score),
-                    );
-                    let _ = ready_tx.send(Ok((p.config().clone(), file, gates)));
+                    let _ = ready_tx.send(Ok((p.config().clone(), file, p.gates())));
                     p
                 }
                 Err(e) => {

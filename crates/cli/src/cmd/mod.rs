@@ -91,7 +91,7 @@ pub fn weights_or_builtin_note(
 /// Score above which `predict`, `plan` and `draw` show and plan objects and grasps by
 /// default: Darknet's detection threshold (`-thresh 0.25`). Evaluation uses everything above
 /// 0.01, as the reference does.
-pub const DEFAULT_MIN_SCORE: f32 = mtgrasp_infer::predict::DEFAULT_MIN_SCORE;
+pub use mtgrasp_scene::DEFAULT_MIN_SCORE;
 
 /// The post-processing score thresholds of the commands that run a network (`predict`,
 /// `serve`): what the network's output keeps before anything is shown or planned.
