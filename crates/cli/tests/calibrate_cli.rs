@@ -94,7 +94,9 @@ fn calibrates_writes_beside_the_weights_and_sim_bench_uses_it() {
         .arg(&out)
         .assert()
         .failure()
-        .stderr(predicate::str::contains("exists (--force replaces it)"));
+        .stderr(predicate::str::contains(
+            "the output would replace a file that exists: pass --force",
+        ));
     assert_eq!(std::fs::read(&out).unwrap(), before);
 
     // sim-bench with these weights plans at the calibrated gates and records them.
@@ -176,6 +178,11 @@ fn bad_calibrations_and_arguments_are_clear_errors() {
     run(&["--out", "x.toml", "--max-images", "0"])
         .stderr(predicate::str::contains("--max-images must be 1 to 100000"));
     run(&["--out", root.path().to_str().unwrap()]).stderr(predicate::str::contains("is a folder"));
+    // Never onto its input, not even with --force.
+    let before = std::fs::read(&w).unwrap();
+    run(&["--force", "--out", w.to_str().unwrap()])
+        .stderr(predicate::str::contains("would replace the input"));
+    assert_eq!(std::fs::read(&w).unwrap(), before);
     mtgrasp()
         .args(["calibrate", "--data"])
         .arg(root.path().join("nowhere"))

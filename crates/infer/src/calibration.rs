@@ -105,6 +105,15 @@ impl Calibration {
         Ok(())
     }
 
+    /// The gates to plan with: objects above `min_score`, paired grasps above
+    /// `grasp_min_score` (default `min_score`).
+    pub fn gates(&self) -> mtgrasp_scene::Gates {
+        mtgrasp_scene::Gates {
+            objects: self.min_score,
+            grasps: self.grasp_min_score.unwrap_or(self.min_score),
+        }
+    }
+
     /// The calibration file that belongs to `weights` (a `.safetensors` file): the
     /// [`CALIBRATION_FILE`] in its folder.
     pub fn path_for(weights: &Path) -> PathBuf {
@@ -123,22 +132,17 @@ impl Calibration {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
             Err(e) => Err(InferError::file(&path, e.to_string())),
             Ok(m) if !m.is_file() => Err(InferError::file(&path, "not a file")),
-            Ok(m) if m.len() > MAX_FILE_BYTES => Err(InferError::file(
-                &path,
-                format!(
-                    "{} bytes, more than a calibration file holds ({MAX_FILE_BYTES})",
-                    m.len()
-                ),
-            )),
             Ok(_) => Self::read(&path).map(Some),
         }
     }
 
-    /// Reads and checks one calibration file.
+    /// Reads (at most 64 KiB, through `mtgrasp_data::bounded`) and checks one
+    /// calibration file.
     pub fn read(path: &Path) -> Result<Self, InferError> {
-        let text =
-            std::fs::read_to_string(path).map_err(|e| InferError::file(path, e.to_string()))?;
-        Self::parse(&text).map_err(|e| InferError::file(path, e))
+        let bytes = mtgrasp_data::bounded::read_limited(path, MAX_FILE_BYTES)?;
+        let text = std::str::from_utf8(&bytes)
+            .map_err(|e| InferError::file(path, format!("not UTF-8 text: {e}")))?;
+        Self::parse(text).map_err(|e| InferError::file(path, e))
     }
 
     /// Parses and checks the text of a calibration file.
@@ -249,7 +253,7 @@ mod tests {
         );
         std::fs::write(&path, vec![b'#'; MAX_FILE_BYTES as usize + 1]).unwrap();
         let e = Calibration::for_weights(&weights).unwrap_err().to_string();
-        assert!(e.contains("more than a calibration file holds"), "{e}");
+        assert!(e.contains("larger than the limit of 65536 bytes"), "{e}");
         assert_eq!(
             Calibration::path_for(Path::new("model.safetensors")),
             PathBuf::from(CALIBRATION_FILE)

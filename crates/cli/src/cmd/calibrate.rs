@@ -10,6 +10,7 @@
 use anyhow::{Context, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
+use mtgrasp_data::outputs::OutputPlan;
 use mtgrasp_data::{Dataset, DatasetFormat};
 use mtgrasp_eval::{ApMethod, VmrdOptions, evaluate_vmrd};
 use mtgrasp_infer::Predictor;
@@ -229,20 +230,6 @@ pub fn run(a: CalibrateArgs) -> anyhow::Result<ExitCode> {
             a.max_images
         );
     }
-    if a.out.is_dir() {
-        bail!(
-            "--out {}: is a folder (give the file to write)",
-            a.out.display()
-        );
-    }
-    if a.out.exists() && !a.force {
-        bail!("--out {}: exists (--force replaces it)", a.out.display());
-    }
-    let dataset = Dataset::load_as(&a.data, DatasetFormat::Vmrd)?;
-    let only = match &a.image_set {
-        Some(name) => Some(mtgrasp_data::vmrd::read_image_set(&a.data, name)?),
-        None => None,
-    };
     let (weights, note) = super::weights_or_builtin_note(
         a.weights.clone(),
         mtgrasp_infer::BuiltinModel::VmrdSim,
@@ -251,12 +238,23 @@ pub fn run(a: CalibrateArgs) -> anyhow::Result<ExitCode> {
     if let Some(note) = note {
         eprintln!("{note}");
     }
+    let file = mtgrasp_infer::weights::resolve_weights(&weights)
+        .with_context(|| format!("--weights {}", weights.display()))?;
+    // The one output rule (mtgrasp_data::outputs): never an input, an existing file only
+    // with --force.
+    OutputPlan::new("calibrate", a.force)
+        .input("--weights", &file)
+        .input("--data", &a.data)
+        .file(&a.out)
+        .check()?;
+    let dataset = Dataset::load_as(&a.data, DatasetFormat::Vmrd)?;
+    let only = match &a.image_set {
+        Some(name) => Some(mtgrasp_data::vmrd::read_image_set(&a.data, name)?),
+        None => None,
+    };
     let device = mtgrasp_model::device_from_name(&a.device)?;
-    let (predictor, file) = Predictor::load(&weights, device, PostprocessConfig::default())
+    let (predictor, file) = Predictor::load(&file, device, PostprocessConfig::default())
         .with_context(|| format!("loading --weights {}", weights.display()))?;
-    if std::fs::canonicalize(&a.out).ok() == std::fs::canonicalize(&file).ok() && a.out.exists() {
-        bail!("--out {} is the weights file", a.out.display());
-    }
     let classes = predictor.config().classes.clone();
     if classes.is_empty() {
         bail!(
