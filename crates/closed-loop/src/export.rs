@@ -17,6 +17,7 @@ use mtgrasp_data::{GraspAnn, ObjectAnn, Sample, VMRD_CLASSES};
 use mtgrasp_sim::SimError;
 use mtgrasp_sim::camera::Camera;
 use mtgrasp_sim::grasp::Verdict;
+use mtgrasp_sim::labels::parents_and_children;
 use mtgrasp_sim::library::ObjectModel;
 use mtgrasp_sim::render::Frame;
 use std::path::{Path, PathBuf};
@@ -61,24 +62,15 @@ pub(crate) fn step_sample(root: &Path, s: &StepFrame<'_>) -> Result<Sample, SimE
         let (true, Some(bbox)) = (annotated(o), t.visibility[o].bbox) else {
             continue;
         };
-        let ids = |pick: &dyn Fn(&mtgrasp_sim::labels::LiesOn) -> Option<usize>| {
-            let mut v: Vec<u32> = t
-                .relations
-                .iter()
-                .filter_map(pick)
-                .filter(|&k| k < n && annotated(k))
-                .map(index)
-                .collect();
-            v.sort_unstable();
-            v
-        };
+        let (parents, children) =
+            parents_and_children(&t.relations, o, |k| k < n && annotated(k), index);
         objects.push(ObjectAnn {
             index: index(o),
             class: s.models[o].class,
             bbox,
             difficult: t.visibility[o].difficult,
-            parents: ids(&|r| (r.child == o).then_some(r.parent)),
-            children: ids(&|r| (r.parent == o).then_some(r.child)),
+            parents,
+            children,
         });
     }
     let mut grasps = Vec::new();

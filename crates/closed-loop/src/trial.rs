@@ -255,8 +255,7 @@ pub fn run_trial(
     frames: Option<&Path>,
 ) -> Result<TrialRecord, SimError> {
     let t0 = Instant::now();
-    let mut trial = Trial::start(cfg, spec, perception, record)?;
-    trial.frames = frames;
+    let mut trial = Trial::start(cfg, spec, perception, record, frames)?;
     let failure = loop {
         if let Next::End(failure) = trial.next_move()? {
             break failure;
@@ -334,6 +333,7 @@ impl<'a> Trial<'a> {
         spec: &'a TrialSpec,
         perception: &'a dyn Perception,
         record: Option<&'a Path>,
+        frames: Option<&'a Path>,
     ) -> Result<Self, SimError> {
         let (state, pile_index, target) = draw_pile(cfg, spec)?;
         let camera: Camera = state.camera()?;
@@ -369,7 +369,7 @@ impl<'a> Trial<'a> {
             spec,
             perception,
             record,
-            frames: None,
+            frames,
             state,
             camera,
             world,
@@ -768,7 +768,7 @@ mod tests {
     #[test]
     fn the_stages_alone_observe_plan_and_act_once() {
         let (cfg, spec, oracle) = (tiny(), cs_spec(), Oracle { jaw_size: 0.02 });
-        let mut trial = Trial::start(&cfg, &spec, &oracle, None).unwrap();
+        let mut trial = Trial::start(&cfg, &spec, &oracle, None, None).unwrap();
         // Observe: the whole pile, a frame of the camera's size, the CS target uncovered.
         let seen = trial.observe().unwrap().unwrap();
         assert_eq!(seen.present, vec![0, 1, 2]);
@@ -789,7 +789,7 @@ mod tests {
     #[test]
     fn the_judge_stage_alone_applies_the_rules() {
         let (cfg, spec, oracle) = (tiny(), cs_spec(), Oracle { jaw_size: 0.02 });
-        let mut trial = Trial::start(&cfg, &spec, &oracle, None).unwrap();
+        let mut trial = Trial::start(&cfg, &spec, &oracle, None, None).unwrap();
         let seen = trial.observe().unwrap().unwrap();
         let (_, _, step) = trial.plan(&seen).unwrap();
         let (target, other) = (trial.target, (trial.target + 1) % 3);

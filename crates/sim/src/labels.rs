@@ -123,6 +123,32 @@ pub struct LiesOn {
     pub child: usize,
 }
 
+/// Object `o`'s VMRD parents (what it lies on) and children (what lies on it) under
+/// `rels`: the objects `keep` accepts, numbered by `id`, each list sorted. The one
+/// conversion of the contact graph to annotation ids (synth's samples, the closed loop's
+/// exported frames).
+pub fn parents_and_children(
+    rels: &[LiesOn],
+    o: usize,
+    keep: impl Fn(usize) -> bool,
+    id: impl Fn(usize) -> u32,
+) -> (Vec<u32>, Vec<u32>) {
+    let ids = |pick: &dyn Fn(&LiesOn) -> Option<usize>| {
+        let mut v: Vec<u32> = rels
+            .iter()
+            .filter_map(pick)
+            .filter(|&k| keep(k))
+            .map(&id)
+            .collect();
+        v.sort_unstable();
+        v
+    };
+    (
+        ids(&|r| (r.child == o).then_some(r.parent)),
+        ids(&|r| (r.parent == o).then_some(r.child)),
+    )
+}
+
 /// The relations of the settled contact graph: `B` lies on `A` when a part of `B` touches a
 /// part of `A` (closer than `touch_distance`), the contact normal from `A` to `B` is within
 /// `max_support_angle_deg` of straight up, and `B`'s centre of mass is higher than `A`'s.

@@ -240,24 +240,17 @@ pub fn to_sample(
                 let (true, Some(bbox)) = (obj.visibility.annotated, obj.visibility.bbox) else {
                     continue;
                 };
-                let rel_ids = |f: &dyn Fn(&crate::labels::LiesOn) -> Option<usize>| {
-                    let mut v: Vec<u32> = s
-                        .relations
-                        .iter()
-                        .filter_map(f)
-                        .filter(|&k| annotated(k))
-                        .map(|k| s.objects[k].index)
-                        .collect();
-                    v.sort_unstable();
-                    v
-                };
+                let (parents, children) =
+                    crate::labels::parents_and_children(&s.relations, o, annotated, |k| {
+                        s.objects[k].index
+                    });
                 objects.push(ObjectAnn {
                     index: obj.index,
                     class: obj.model.class,
                     bbox,
                     difficult: obj.visibility.difficult,
-                    parents: rel_ids(&|r| (r.child == o).then_some(r.parent)),
-                    children: rel_ids(&|r| (r.parent == o).then_some(r.child)),
+                    parents,
+                    children,
                 });
             }
             for gr in s.positive_grasps() {

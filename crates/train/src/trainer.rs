@@ -109,7 +109,7 @@ pub struct SplitData {
 /// Loads the data set of `cfg` and makes its split.
 pub fn load_split(cfg: &TrainConfig) -> Result<SplitData, TrainError> {
     let d = &cfg.data;
-    let dataset = match d.format {
+    let mut dataset = match d.format {
         Some(f) => Dataset::load_as(&d.path, f)?,
         None => Dataset::load(&d.path)?,
     };
@@ -140,7 +140,6 @@ pub fn load_split(cfg: &TrainConfig) -> Result<SplitData, TrainError> {
             ));
         }
     }
-    let mut dataset = dataset;
     for extra in &d.extra_train {
         add_training_set(&mut dataset, &mut train_ids, extra)?;
     }
@@ -172,18 +171,18 @@ fn add_training_set(
             ),
         ));
     }
-    let wanted: Option<std::collections::HashSet<String>> =
-        match mtgrasp_data::vmrd::image_set_names(path)
-            .iter()
-            .any(|n| n == "trainval")
-        {
-            true => Some(
-                mtgrasp_data::vmrd::read_image_set(path, "trainval")?
-                    .into_iter()
-                    .collect(),
-            ),
-            false => None,
-        };
+    let has_trainval = mtgrasp_data::vmrd::image_set_names(path)
+        .iter()
+        .any(|n| n == "trainval");
+    let wanted: Option<std::collections::HashSet<String>> = if has_trainval {
+        Some(
+            mtgrasp_data::vmrd::read_image_set(path, "trainval")?
+                .into_iter()
+                .collect(),
+        )
+    } else {
+        None
+    };
     let known: std::collections::HashSet<String> =
         dataset.samples.iter().map(|s| s.id.clone()).collect();
     let mut added = 0usize;

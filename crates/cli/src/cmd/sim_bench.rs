@@ -196,6 +196,8 @@ struct SimBench<'a> {
     /// The network's weights (--weights or the built-in pile model), when a variant needs
     /// one.
     weights: Option<PathBuf>,
+    /// The weights file `weights` names, resolved once.
+    network: Option<PathBuf>,
     /// The thresholds that came with the weights (`calibration.toml`).
     calibration: Option<Calibration>,
 }
@@ -363,13 +365,16 @@ impl<'a> SimBench<'a> {
         } else {
             None
         };
+        let network = match &weights {
+            Some(w) => Some(
+                mtgrasp_infer::weights::resolve_weights(w)
+                    .with_context(|| format!("--weights {}", w.display()))?,
+            ),
+            None => None,
+        };
         // Its calibrated gate, unless --min-score is given.
-        let calibration = match &weights {
-            Some(w) => {
-                let file = mtgrasp_infer::weights::resolve_weights(w)
-                    .with_context(|| format!("--weights {}", w.display()))?;
-                Calibration::for_weights(&file)?
-            }
+        let calibration = match &network {
+            Some(file) => Calibration::for_weights(file)?,
             None => None,
         };
         if let (None, Some(c)) = (a.min_score, &calibration) {
@@ -384,6 +389,7 @@ impl<'a> SimBench<'a> {
             variants,
             specs,
             weights,
+            network,
             calibration,
         })
     }
@@ -444,13 +450,11 @@ impl<'a> SimBench<'a> {
     /// network's file and content, the device.
     fn network_identity(&self) -> anyhow::Result<(Option<PathBuf>, BTreeMap<String, String>)> {
         let mut other = BTreeMap::new();
-        let network = match &self.weights {
-            Some(w) => {
-                let file = mtgrasp_infer::weights::resolve_weights(w)
-                    .with_context(|| format!("--weights {}", w.display()))?;
+        let network = match &self.network {
+            Some(file) => {
                 let shown = file.canonicalize().unwrap_or_else(|_| file.clone());
                 other.insert("weights".to_string(), shown.display().to_string());
-                other.insert("weights content".to_string(), file_digest(&file)?);
+                other.insert("weights content".to_string(), file_digest(file)?);
                 other.insert(
                     "device".to_string(),
                     self.a.device.trim().to_ascii_lowercase(),
@@ -464,7 +468,7 @@ impl<'a> SimBench<'a> {
                         )
                     }),
                 );
-                Some(file)
+                Some(file.clone())
             }
             None => None,
         };
